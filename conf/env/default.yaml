@@ -1,0 +1,69 @@
+# The locomotion VecEnv (deltaloco.envs.LocomotionEnv), built by deltaloco.envs.make_env(cfg, device).
+# Timing from the paper: 100 Hz policy, 4 substeps at 400 Hz, 4.0 s episodes, q_des = q_nom + 0.1 a.
+# num_envs: null -> num_envs_cuda on a GPU, num_envs_cpu on the CPU (tests and smoke runs).
+num_envs: null
+num_envs_cuda: 4096
+num_envs_cpu: 4
+policy_dt: 0.01            # [s]
+substeps: 4                # physics steps of policy_dt / substeps = 0.0025 s each
+episode_length_s: 4.0      # [s]
+action_scale: 0.1          # alpha_a [rad per unit action]
+action_clip: 100.0         # |a| bound before scaling (a safety net against NaN-producing actions)
+cuda_graph: false          # capture the whole policy step into a CUDA graph after warm-up (cuda only)
+cuda_graph_warmup: 3       # plain steps before capture
+nan_check_interval: 100    # on cuda, check observations for NaN every k steps (every step on cpu)
+debug: false               # true: NaN check every step on every device
+full_orientation: true     # map points in the full base frame (false: heading frame, see docs/environment.md)
+
+# Training command distribution, drawn once per episode (uniform) [m/s, m/s, rad/s]. Our choice: the
+# paper gives only the evaluation protocol.
+commands:
+  lin_vel_x: [0.0, 1.2]
+  lin_vel_y: [-0.3, 0.3]
+  ang_vel_z: [-0.5, 0.5]
+# Paper's stage-10 evaluation: v_x = 1.0 m/s, v_y = 0, omega_z ~ U(-0.5, 0.5) rad/s.
+eval_commands:
+  lin_vel_x: [1.0, 1.0]
+  lin_vel_y: [0.0, 0.0]
+  ang_vel_z: [-0.5, 0.5]
+
+# Actor-only elevation-map noise (deltaloco.maps.noise.MapNoise); the critic sees the clean map.
+map_noise:
+  height_std: 0.01         # [m] per cell per step
+  offset_xy_std: 0.02      # [m] per episode
+  offset_z_std: 0.02       # [m] per episode
+  drift_xy_rate: 0.02      # [m/sqrt(s)] random walk
+  drift_z_rate: 0.02       # [m/sqrt(s)]
+  drift_xy_max: 0.05       # [m]
+  drift_z_max: 0.05        # [m]
+  spike_prob: 0.002        # per cell per step
+  spike_height: 0.3        # [m]
+  missing_prob: 0.01       # per cell per step, filled by 3x3 valid-neighbour mean
+# Actor-only proprioception noise: U(-s, s) per term, in the term's unit.
+proprio_noise:
+  projected_gravity: 0.05
+  base_ang_vel_b: 0.2      # [rad/s]
+  base_lin_vel_b: 0.1      # [m/s]
+  joint_pos_rel: 0.01      # [rad]
+  joint_vel: 1.5           # [rad/s]
+
+# Failure conditions (deltaloco.envs.terminations); the time-out at episode_length_s is separate.
+terminations:
+  base_or_thigh_contact:
+    _target_: deltaloco.envs.terminations.base_or_thigh_contact
+  fell_into_gap:
+    _target_: deltaloco.envs.terminations.fell_into_gap
+    params: {radius: 0.25, margin: 0.05, num_points: 8}    # [m]
+  bad_orientation:
+    _target_: deltaloco.envs.terminations.bad_orientation
+    params: {max_tilt: 1.2}                                 # [rad]
+
+# Per-env randomisation at reset (uniform ranges).
+randomization:
+  joint_friction: [0.0, 0.5]   # [N m] Coulomb friction of every joint
+  foot_friction: [0.4, 1.2]    # friction coefficient of the feet ("slip" randomisation)
+
+spawn_clearance: 0.03      # [m] added to the robot's nominal base height above the spawn point
+# Stage-10 evaluation (paper): success = no failure and >= eval_distance of body-forward travel in 4 s.
+eval_stage: 10
+eval_distance: 3.2         # [m]

@@ -1,0 +1,66 @@
+# @package _global_
+# Training entry point settings (python -m deltaloco.train; docs/training.md). Global package so that
+# `resume=<run dir>` is a top-level option; everything else lives under `train`.
+resume: null   # path of an unfinished run directory to continue from its latest checkpoint
+
+train:
+  max_iterations: 30000       # paper: 30,000 PPO iterations
+  runs_dir: runs              # run directories go to <runs_dir>/<name>/
+  run_name: null              # null -> <encoder>-<map.tag>-<curriculum.name>-s<seed> (unique suffix if taken)
+  eval_interval: 50           # iterations between evaluations (paper: 50)
+  # Env-side stage-10 evaluation (paper protocol): the target is called with cfg=, env=, device= and
+  # returns a callable evaluator(policy=actor, iteration=it) -> {terrain: success rate in [0, 1]},
+  # logged as metrics.csv eval_sr/<terrain>. null disables it.
+  evaluator:
+    _target_: deltaloco.envs.locomotion_env.Stage10Evaluator
+  print_every: 1              # progress line every this many iterations
+  init_at_random_ep_len: false
+  # Handed to rsl-rl's OnPolicyRunner (deep-copied; rsl-rl pops keys).
+  runner:
+    num_steps_per_env: 24
+    save_interval: 500        # checkpoint every this many iterations (and at the end)
+    check_for_nan: true
+    obs_groups:
+      actor: [policy]         # noisy observation
+      critic: [critic]        # clean observation
+    algorithm:
+      class_name: deltaloco.rl.ppo:SmoothPPO
+      smoothness_coef: 0.01   # weight of mean ||mu(o_t) - mu(o_t+1)||^2 (our choice; not given in the paper)
+      share_encoder: true     # actor and critic share the encoder parameters (paper)
+      num_learning_epochs: 5
+      num_mini_batches: 4
+      clip_param: 0.2
+      gamma: 0.99
+      lam: 0.95
+      value_loss_coef: 1.0
+      entropy_coef: 0.005
+      learning_rate: 1.0e-3
+      max_grad_norm: 1.0
+      optimizer: adam
+      use_clipped_value_loss: true
+      schedule: adaptive
+      desired_kl: 0.01
+    actor:
+      class_name: deltaloco.models.terrain_model:TerrainModel
+      hidden_dims: [256, 128]
+      activation: elu
+      obs_normalization: true
+      distribution_cfg:
+        class_name: rsl_rl.modules:GaussianDistribution
+        init_std: 1.0
+        std_type: scalar
+      encoder_cfg: ${encoder}
+      map_rows: ${map.rows}
+      map_cols: ${map.cols}
+      map_length_x: ${map.length_x}
+      map_length_y: ${map.length_y}
+    critic:
+      class_name: deltaloco.models.terrain_model:TerrainModel
+      hidden_dims: [512, 256, 128]
+      activation: elu
+      obs_normalization: true
+      encoder_cfg: ${encoder}
+      map_rows: ${map.rows}
+      map_cols: ${map.cols}
+      map_length_x: ${map.length_x}
+      map_length_y: ${map.length_y}

@@ -1,0 +1,143 @@
+"""Aggregation rules of the paper's evaluation protocol (pure functions on pandas/numpy).
+
+- Seed statistics: mean and *sample* standard deviation (``ddof=1``) over training seeds.
+- Iterations to 90% SR: the first evaluation iteration at which a run of ``window`` consecutive
+  evaluations, each with mean stage-10 SR (mean over the training terrains) >= ``threshold``, is
+  completed; ``None`` (N/C) when never reached.
+- Mean iteration time: the mean of ``time_iter_s`` over iterations that neither evaluated nor
+  checkpointed.
+- Episode statistics pooled over groups (the ablation's "episode mean ± std"): exact pooling of
+  per-group means, sample stds and counts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from deltaloco.analysis.runs import EVAL_SR_PREFIX
+
+
+@dataclass(frozen=True)
+class SeedStats:
+    """Mean and sample std over ``n`` values (std is NaN for n < 2, mean NaN for n == 0)."""
+
+    mean: float
+    std: float
+    n: int
+
+
+def seed_stats(values: Iterable[float]) -> SeedStats:
+    arr = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    n = int(arr.size)
+    if n == 0:
+        return SeedStats(float("nan"), float("nan"), 0)
+    std = float(arr.std(ddof=1)) if n >= 2 else float("nan")
+    return SeedStats(float(arr.mean()), std, n)
+
+
+def pooled_stats(means: Sequence[float], stds: Sequence[float], counts: Sequence[float]) -> SeedStats:
+    """Mean and sample std of the union of groups given each group's mean, sample std and size.
+
+    Total sum of squares ``sum_i (n_i - 1) s_i^2 + n_i (m_i - M)^2`` over ``N - 1``; a group with
+    ``n_i == 1`` (std NaN) contributes no within-group spread.
+    """
+    m = np.asarray(means, dtype=float)
+    s = np.nan_to_num(np.asarray(stds, dtype=float), nan=0.0)
+    c = np.asarray(counts, dtype=float)
+    keep = np.isfinite(m) & (c > 0)
+    m, s, c = m[keep], s[keep], c[keep]
+    total = float(c.sum())
+    if total == 0:
+        return SeedStats(float("nan"), float("nan"), 0)
+    mean = float((c * m).sum() / total)
+    if total < 2:
+        return SeedStats(mean, float("nan"), int(total))
+    ss = float(((c - 1) * s**2).sum() + (c * (m - mean) ** 2).sum())
+    return SeedStats(mean, float(np.sqrt(ss / (total - 1))), int(total))
+
+
+def eval_curve(metrics: pd.DataFrame, terrains: Sequence[str] | None = None) -> pd.DataFrame:
+    """Evaluation rows of a metrics table: columns ``iteration`` and ``mean_sr`` (fraction), the mean
+    over the ``eval_sr/<terrain>`` columns (all of them, or ``terrains``). Rows with any terrain
+    missing are dropped, so every point averages the same terrains."""
+    if terrains is None:
+        cols = [c for c in metrics.columns if c.startswith(EVAL_SR_PREFIX)]
+    else:
+        cols = [EVAL_SR_PREFIX + t for t in terrains]
+        missing = [c for c in cols if c not in metrics.columns]
+        if missing:
+            raise ValueError(f"metrics lack columns {missing}")
+    if not cols:
+        return pd.DataFrame({"iteration": pd.Series(dtype=int), "mean_sr": pd.Series(dtype=float)})
+    ev = metrics.loc[metrics["evaluated"].astype(bool), ["iteration", *cols]].dropna()
+    return pd.DataFrame(
+        {"iteration": ev["iteration"].to_numpy(), "mean_sr": ev[cols].to_numpy(dtype=float).mean(axis=1)}
+    )
+
+
+def iterations_to_threshold(
+    iterations: Sequence[int], mean_sr: Sequence[float], *, threshold: float = 0.9, window: int = 3
+) -> int | None:
+    """First iteration completing ``window`` consecutive evaluations with ``mean_sr >= threshold``.
+
+    ``iterations``/``mean_sr``: one entry per evaluation, in any order (sorted here); ``mean_sr`` as
+    fractions. Returns ``None`` when the criterion is never met (N/C).
+    """
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    it = np.asarray(iterations)
+    sr = np.asarray(mean_sr, dtype=float)
+    if it.shape != sr.shape:
+        raise ValueError(f"iterations {it.shape} and mean_sr {sr.shape} differ in shape")
+    order = np.argsort(it, kind="stable")
+    it, ok = it[order], sr[order] >= threshold
+    if ok.size < window:
+        return None
+    # Length of the run of passing evaluations ending at each index.
+    csum = np.concatenate([[0], np.cumsum(ok)])
+    passing = (csum[window:] - csum[:-window]) == window
+    hits = np.flatnonzero(passing)
+    return None if hits.size == 0 else int(it[hits[0] + window - 1])
+
+
+def run_iterations_to_threshold(
+    metrics: pd.DataFrame, *, threshold: float = 0.9, window: int = 3
+) -> int | None:
+    curve = eval_curve(metrics)
+    return iterations_to_threshold(curve["iteration"], curve["mean_sr"], threshold=threshold, window=window)
+
+
+def _plain_iterations(metrics: pd.DataFrame) -> pd.Series:
+    return ~(metrics["evaluated"].astype(bool) | metrics["checkpointed"].astype(bool))
+
+
+def mean_iteration_time(metrics: pd.DataFrame) -> float:
+    """Mean ``time_iter_s`` [s] over iterations that neither evaluated nor checkpointed (NaN if none)."""
+    t = metrics.loc[_plain_iterations(metrics), "time_iter_s"].dropna()
+    return float(t.mean()) if len(t) else float("nan")
+
+
+def training_time_until(metrics: pd.DataFrame, iteration: int) -> float:
+    """Training time [s] up to and including ``iteration``, excluding evaluation and checkpointing:
+    the plain iterations' ``time_iter_s`` plus, for evaluating/checkpointing iterations,
+    ``time_collect_s + time_learn_s`` when logged (their PPO work, without the evaluation)."""
+    upto = metrics[metrics["iteration"] <= iteration]
+    plain = _plain_iterations(upto)
+    total = float(upto.loc[plain, "time_iter_s"].sum())
+    if {"time_collect_s", "time_learn_s"} <= set(upto.columns):
+        other = upto.loc[~plain, ["time_collect_s", "time_learn_s"]].fillna(0.0)
+        total += float(other.to_numpy().sum())
+    return total
+
+
+def episode_weighted(rows: pd.DataFrame, column: str) -> float:
+    """Mean of ``column`` over eval seeds weighted by ``episodes`` (= pooled over all episodes)."""
+    r = rows[["episodes", column]].dropna()
+    w = r["episodes"].to_numpy(dtype=float)
+    if r.empty or w.sum() <= 0:
+        return float("nan")
+    return float((w * r[column].to_numpy(dtype=float)).sum() / w.sum())

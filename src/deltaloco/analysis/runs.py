@@ -1,0 +1,332 @@
+"""Discover run directories and load them into pandas.
+
+A run directory (written by ``deltaloco.train``, see docs/architecture.md "Run directory" and
+docs/tables.md for the exact schema read here) looks like::
+
+    <root>/<name>/config.yaml       composed, resolved Hydra config
+    <root>/<name>/metrics.csv       one row per PPO iteration
+    <root>/<name>/evals/*.csv       deltaloco.evaluate outputs (optional)
+    <root>/<name>/status.json       {"state": "running" | "finished", ...}
+
+Runs may sit at any depth below the root (a sweep folder of run folders works too); a directory
+is a run when it holds both ``config.yaml`` and ``metrics.csv``. Nothing here writes to disk.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+# Columns of metrics.csv this package reads; eval_sr/<terrain> columns are found by prefix.
+METRICS_REQUIRED = ("iteration", "time_iter_s", "evaluated", "checkpointed")
+EVAL_SR_PREFIX = "eval_sr/"
+# Columns of evals/*.csv. Fractions in [0, 1] except ft_attention_ratio (multiple of uniform).
+EVALS_REQUIRED = ("suite", "item", "eval_seed", "episodes", "success_rate")
+EVALS_OPTIONAL = (
+    "checkpoint_iteration",
+    "mean_progress",
+    "gt_steppable_ratio_mean",
+    "gt_steppable_ratio_std",
+    "ft_attention_ratio_mean",
+    "ft_attention_ratio_std",
+)
+EVAL_SUITES = ("training", "fine", "courses", "attention")
+_FRACTION_COLUMNS = ("success_rate", "mean_progress", "gt_steppable_ratio_mean")
+
+# Config option name (conf/encoder/<option>.yaml) -> the paper's row label.
+ENCODER_LABELS: dict[str, str] = {
+    "delta": "DELTA",
+    "delta_no_scout": "w/o Scout",
+    "delta_no_adaptive_patch": "w/o Adapt. Patch",
+    "delta_fixed_sampling": "Fixed Sampling",
+    "ame": "AME",
+    "mlp": "MLP",
+}
+
+
+@dataclass(frozen=True)
+class EncoderRule:
+    """``_target_`` token (a dotted component or the class name minus "encoder", lower case) plus
+    encoder options that must all equal the given values; the first matching rule gives the label."""
+
+    label: str
+    target_token: str
+    flags: tuple[tuple[str, Any], ...] = ()
+
+
+# Fallback when the config has no explicit ``encoder.name`` and the run has no Hydra
+# ``.hydra/hydra.yaml`` choice. Flags are those of conf/encoder/delta*.yaml; every DELTA rule pins
+# all three, so a combination that is none of the paper's variants is an error, not a guess.
+_D = "delta"
+ENCODER_RULES: tuple[EncoderRule, ...] = (
+    EncoderRule("Fixed Sampling", _D, (("deformable", False),)),
+    EncoderRule(
+        "w/o Scout", _D, (("deformable", True), ("scout_refinement", False), ("adaptive_patch", True))
+    ),
+    EncoderRule(
+        "w/o Adapt. Patch", _D, (("deformable", True), ("scout_refinement", True), ("adaptive_patch", False))
+    ),
+    EncoderRule("DELTA", _D, (("deformable", True), ("scout_refinement", True), ("adaptive_patch", True))),
+    EncoderRule("AME", "ame"),
+    EncoderRule("MLP", "mlp"),
+)
+
+CURRICULUM_ALIASES: dict[str, str] = {
+    "standard": "standard",
+    "std": "standard",
+    "fine": "fine",
+    "fine_grained": "fine",
+    "fine-grained": "fine",
+}
+
+
+def _select(cfg: DictConfig, key: str) -> Any:
+    return OmegaConf.select(cfg, key, default=None, throw_on_missing=False)
+
+
+def _target_tokens(target: str) -> set[str]:
+    parts = [p.lower() for p in target.split(".")]
+    tokens = set(parts)
+    cls = parts[-1]
+    tokens.add(cls.removesuffix("encoder").rstrip("_"))
+    return tokens
+
+
+def encoder_label(cfg: DictConfig, hydra_choice: str | None = None) -> str:
+    """The paper's row label of a run's encoder (the one place this mapping lives).
+
+    Priority: an explicit ``encoder.name`` (a conf/encoder option name or a label), then the
+    Hydra choice of the ``encoder`` group, then :data:`ENCODER_RULES` on ``encoder._target_``.
+    """
+    valid = ", ".join(sorted(ENCODER_LABELS))
+    for name in (_select(cfg, "encoder.name"), hydra_choice):
+        if name is None:
+            continue
+        if name in ENCODER_LABELS:
+            return ENCODER_LABELS[name]
+        if name in ENCODER_LABELS.values():
+            return str(name)
+        raise ValueError(f"unknown encoder name {name!r}; valid: {valid} (or their labels)")
+    target = _select(cfg, "encoder._target_")
+    if not isinstance(target, str):
+        raise ValueError("config has neither encoder.name nor encoder._target_; cannot label the encoder")
+    tokens = _target_tokens(target)
+    for rule in ENCODER_RULES:
+        if rule.target_token in tokens and all(_select(cfg, f"encoder.{k}") == v for k, v in rule.flags):
+            return rule.label
+    rules = "; ".join(f"{r.label}: token {r.target_token!r} flags {dict(r.flags)}" for r in ENCODER_RULES)
+    raise ValueError(f"no encoder rule matches _target_ {target!r}. Rules: {rules}")
+
+
+def map_tag(cfg: DictConfig) -> str:
+    tag = _select(cfg, "map.tag")
+    if tag is None:
+        rows, cols = _select(cfg, "map.rows"), _select(cfg, "map.cols")
+        if rows is None or cols is None:
+            raise ValueError("config has neither map.tag nor map.rows/map.cols")
+        tag = f"{rows}x{cols}"
+    return str(tag)
+
+
+def curriculum_name(cfg: DictConfig) -> str:
+    """``standard`` or ``fine`` (aliases in :data:`CURRICULUM_ALIASES`); other names pass through."""
+    name = _select(cfg, "curriculum.name")
+    if name is None:
+        return "unknown"
+    return CURRICULUM_ALIASES.get(str(name), str(name))
+
+
+@dataclass
+class Run:
+    """One loaded run directory."""
+
+    name: str
+    path: Path
+    config: DictConfig
+    encoder: str
+    map_tag: str
+    curriculum: str
+    seed: int | None
+    state: str
+    status: dict[str, Any]
+    metrics: pd.DataFrame
+    evals: pd.DataFrame  # all evals/*.csv rows, with a ``source_file`` column
+
+    @property
+    def commit(self) -> str | None:
+        for key in ("commit", "git_commit"):
+            if self.status.get(key):
+                return str(self.status[key])
+        for key in ("commit", "git_commit", "git.commit", "meta.commit"):
+            val = _select(self.config, key)
+            if val:
+                return str(val)
+        return None
+
+    @property
+    def device(self) -> str | None:
+        for key in ("device_name", "gpu", "device"):
+            if self.status.get(key):
+                return str(self.status[key])
+        val = _select(self.config, "device")
+        # "auto" says nothing about the hardware the run used.
+        return None if val in (None, "auto") else str(val)
+
+    @functools.cached_property
+    def latest_evals(self) -> pd.DataFrame:
+        """:func:`latest_evals` of this run's evals (computed once)."""
+        return latest_evals(self.evals)
+
+    @property
+    def last_iteration(self) -> int | None:
+        if self.metrics.empty:
+            return None
+        return int(self.metrics["iteration"].max())
+
+
+@dataclass
+class RunSet:
+    root: Path
+    runs: list[Run] = field(default_factory=list)
+    skipped: list[tuple[Path, str]] = field(default_factory=list)
+
+    def select(self, *, encoder: str, map_tag: str | None = None, curriculum: str | None = None) -> list[Run]:
+        return [
+            r
+            for r in self.runs
+            if r.encoder == encoder
+            and (map_tag is None or r.map_tag == map_tag)
+            and (curriculum is None or r.curriculum == curriculum)
+        ]
+
+
+def _expected() -> str:
+    return (
+        "expected run directories <runs>/<name>/ each holding config.yaml and metrics.csv "
+        "(plus evals/*.csv and status.json), as written by `python -m deltaloco.train`"
+    )
+
+
+def find_run_dirs(root: Path) -> list[Path]:
+    """Run directories below ``root`` (sorted); hidden folders such as ``.hydra`` are skipped."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"runs directory {str(root)!r} does not exist; {_expected()}")
+    dirs = []
+    for cfg in sorted(root.rglob("config.yaml")):
+        rel = cfg.parent.relative_to(root)
+        if any(part.startswith(".") for part in rel.parts):
+            continue
+        if (cfg.parent / "metrics.csv").is_file():
+            dirs.append(cfg.parent)
+    if not dirs:
+        raise FileNotFoundError(f"no run directories found under {str(root)!r}; {_expected()}")
+    return dirs
+
+
+def load_metrics(path: Path) -> pd.DataFrame:
+    df = pd.read_csv(path)
+    missing = [c for c in METRICS_REQUIRED if c not in df.columns]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing}; required {list(METRICS_REQUIRED)}")
+    sr_cols = [c for c in df.columns if c.startswith(EVAL_SR_PREFIX)]
+    sr = df.loc[df["evaluated"].astype(bool), sr_cols]
+    if sr_cols and (sr.to_numpy(dtype=float) > 1.0 + 1e-9).any():
+        raise ValueError(f"{path}: eval_sr/* must be fractions in [0, 1], found values > 1")
+    return df.sort_values("iteration", kind="stable").reset_index(drop=True)
+
+
+def load_evals(run_dir: Path) -> pd.DataFrame:
+    """All ``evals/*.csv`` of a run concatenated, with ``source_file``; empty frame if none."""
+    files = sorted((run_dir / "evals").glob("*.csv"))
+    cols = list(EVALS_REQUIRED) + list(EVALS_OPTIONAL) + ["source_file"]
+    if not files:
+        return pd.DataFrame(columns=cols)
+    frames = []
+    for f in files:
+        df = pd.read_csv(f)
+        missing = [c for c in EVALS_REQUIRED if c not in df.columns]
+        if missing:
+            raise ValueError(f"{f}: missing columns {missing}; required {list(EVALS_REQUIRED)}")
+        bad = sorted(set(df["suite"]) - set(EVAL_SUITES))
+        if bad:
+            raise ValueError(f"{f}: unknown suite(s) {bad}; valid: {list(EVAL_SUITES)}")
+        for c in _FRACTION_COLUMNS:
+            if c in df.columns and (df[c].dropna() > 1.0 + 1e-9).any():
+                raise ValueError(f"{f}: {c} must be a fraction in [0, 1], found values > 1")
+        df["source_file"] = f.name
+        frames.append(df)
+    out = pd.concat(frames, ignore_index=True)
+    for c in cols:
+        if c not in out.columns:
+            out[c] = float("nan")
+    return out
+
+
+def latest_evals(evals: pd.DataFrame) -> pd.DataFrame:
+    """Per (suite, item): the rows of the highest ``checkpoint_iteration`` and, among those, of the
+    newest file (file names are time stamps, so they sort by time)."""
+    if evals.empty:
+        return evals
+    df = evals.copy()
+    df["_ckpt"] = df["checkpoint_iteration"].fillna(-1)
+    key = ["suite", "item"]
+    best_ckpt = df.groupby(key)["_ckpt"].transform("max")
+    df = df[df["_ckpt"] == best_ckpt]
+    best_file = df.groupby(key)["source_file"].transform("max")
+    return df[df["source_file"] == best_file].drop(columns="_ckpt").reset_index(drop=True)
+
+
+def _hydra_choice(run_dir: Path) -> str | None:
+    hydra_file = run_dir / ".hydra" / "hydra.yaml"
+    if not hydra_file.is_file():
+        return None
+    val = _select(OmegaConf.load(hydra_file), "hydra.runtime.choices.encoder")
+    return None if val is None else str(val)
+
+
+def load_run(run_dir: Path) -> Run:
+    run_dir = Path(run_dir)
+    cfg = OmegaConf.load(run_dir / "config.yaml")
+    status_file = run_dir / "status.json"
+    status = json.loads(status_file.read_text()) if status_file.is_file() else {}
+    seed = _select(cfg, "seed")
+    return Run(
+        name=run_dir.name,
+        path=run_dir,
+        config=cfg,
+        encoder=encoder_label(cfg, _hydra_choice(run_dir)),
+        map_tag=map_tag(cfg),
+        curriculum=curriculum_name(cfg),
+        seed=None if seed is None else int(seed),
+        state=str(status.get("state", "unknown")),
+        status=status,
+        metrics=load_metrics(run_dir / "metrics.csv"),
+        evals=load_evals(run_dir),
+    )
+
+
+def load_runs(root: Path, *, include_unfinished: bool = False) -> RunSet:
+    """Load every run below ``root``. Runs whose status is not ``finished`` are skipped unless
+    ``include_unfinished``; runs that cannot be read are skipped with the reason (and a warning)."""
+    root = Path(root)
+    out = RunSet(root=root)
+    for d in find_run_dirs(root):
+        try:
+            run = load_run(d)
+        except (ValueError, OSError, pd.errors.ParserError) as e:
+            out.skipped.append((d, f"unreadable: {e}"))
+            print(f"deltaloco.tables: skipping {d}: {e}", file=sys.stderr)
+            continue
+        if run.state != "finished" and not include_unfinished:
+            out.skipped.append((d, f"state is {run.state!r}, not 'finished' (use --include-unfinished)"))
+            continue
+        out.runs.append(run)
+    return out

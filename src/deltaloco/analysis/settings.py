@@ -1,0 +1,238 @@
+"""The settings table (tab:training_settings), read from the composed configs of DELTA runs.
+
+Each row's getter looks up its values by key name (``find_leaf``) so it does not depend on where
+in the config tree a group puts them; the names tried are listed in docs/tables.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from deltaloco.analysis import paper
+from deltaloco.analysis.paper import PaperValue
+from deltaloco.analysis.render import Cell, Column, Table
+from deltaloco.analysis.runs import RunSet
+
+STD_MAP = "26x16"
+HIGH_MAP = "41x25"
+
+
+# ---------------------------------------------------------------- tab:training_settings
+
+
+def find_leaf(cfg: dict | None, names: Sequence[str], section: str | None = None):
+    """First value whose key is one of ``names`` (in that order of preference), searching the
+    subtree ``section`` (a top-level key) or the whole config depth-first; None if absent.
+    ``cfg`` is a plain container (``OmegaConf.to_container(resolve=True)``, done once per config)."""
+    if cfg is None:
+        return None
+    root = cfg.get(section) if section else cfg
+    if root is None:
+        return None
+
+    def search(node, name):
+        if isinstance(node, dict):
+            if name in node and not isinstance(node[name], dict):
+                return node[name]
+            for v in node.values():
+                found = search(v, name)
+                if found is not None:
+                    return found
+        return None
+
+    for name in names:
+        found = search(root, name)
+        if found is not None:
+            return found
+    return None
+
+
+def _fmt(v) -> str | None:
+    if v is None:
+        return None
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) or "?" for x in v) + "]"
+    return str(v)
+
+
+def _join(parts: Sequence[str | None], sep: str = " / ") -> str | None:
+    return None if any(p is None for p in parts) else sep.join(parts)  # type: ignore[arg-type]
+
+
+def _square(v) -> str | None:
+    return None if v is None else f"{v}×{v}"
+
+
+def _rate(cfg, hz_names, dt_names):
+    hz = find_leaf(cfg, hz_names)
+    if hz is not None:
+        return _fmt(hz)
+    dt = find_leaf(cfg, dt_names)
+    return None if dt is None else f"{1.0 / float(dt):g}"
+
+
+def _map_shape(cfg) -> str | None:
+    if cfg is None:
+        return None
+    m = cfg.get("map") or {}
+    if any(m.get(k) is None for k in ("rows", "cols", "channels")):
+        return None
+    return f"{m['rows']}×{m['cols']}×{m['channels']}"
+
+
+def _enc(cfg, *names):
+    return _fmt(find_leaf(cfg, names, section="encoder"))
+
+
+def _proprio_dim(cfg) -> str | None:
+    # Read from the config only: importing deltaloco.envs for its constant would pull in torch and
+    # rsl-rl (seconds) just to print a table.
+    return _fmt(find_leaf(cfg, ("proprio_dim", "num_proprio", "d_p")))
+
+
+def _num_joints(cfg) -> str | None:
+    names = find_leaf(cfg, ("joint_names",))
+    return str(len(names)) if names is not None else _fmt(find_leaf(cfg, ("num_joints", "num_actions")))
+
+
+def _metres(cfg, key: str) -> str | None:
+    v = find_leaf(cfg, (key,), "map")
+    return None if v is None else f"{float(v):.1f}"
+
+
+def _num_envs(cfg) -> str | None:
+    """``num_envs`` when set; a null one means "per device" (conf/env: num_envs_cuda / num_envs_cpu)."""
+    v = find_leaf(cfg, ("num_envs",))
+    if v is not None:
+        return _fmt(v)
+    cuda, cpu = find_leaf(cfg, ("num_envs_cuda",)), find_leaf(cfg, ("num_envs_cpu",))
+    return None if cuda is None else f"{cuda} (cuda), {cpu} (cpu)"
+
+
+def _sim_rate(cfg) -> str | None:
+    """Physics rate [Hz]: named directly, or ``substeps / policy_dt``."""
+    direct = _rate(cfg, ("sim_hz", "sim_rate"), ("sim_dt", "physics_dt"))
+    if direct is not None:
+        return direct
+    sub, dt = find_leaf(cfg, ("substeps", "decimation")), find_leaf(cfg, ("policy_dt", "control_dt"))
+    return None if sub is None or dt is None else f"{int(sub) / float(dt):g}"
+
+
+# label -> getter(std_cfg, high_cfg) on plain containers -> str | None. Key names tried in order; docs/tables.md lists them.
+SETTINGS_SPEC: dict[str, Callable[[DictConfig | None, DictConfig | None], str | None]] = {
+    "d_p / n_j": lambda s, h: _join([_proprio_dim(s), _num_joints(s)]),
+    "(H×W×C) std / high": lambda s, h: _join([_map_shape(s), _map_shape(h)]),
+    "Map extent (m)": lambda s, h: _join([_metres(s, "length_x"), _metres(s, "length_y")], "×"),
+    "L / D": lambda s, h: _join(
+        [_enc(s, "num_layers", "layers"), _enc(s, "embed_dim", "dim", "d_model", "out_dim")]
+    ),
+    "N_h / K": lambda s, h: _join([_enc(s, "num_heads", "heads"), _enc(s, "num_points", "points_per_head")]),
+    "Patch size P_s / P / center": lambda s, h: _join(
+        [
+            _square(_enc(s, "scout_patch", "scout_patch_size")),
+            _square(_enc(s, "patch_size", "final_patch", "final_patch_size")),
+            _square(_enc(s, "centre_patch", "center_patch", "center_size")),
+        ]
+    ),
+    "Patch step (m) / γ": lambda s, h: _join(
+        [_enc(s, "patch_step", "patch_spacing"), _enc(s, "offset_scale", "gamma")]
+    ),
+    "MLP_q / scout MLP / MLP_r / FFN hidden": lambda s, h: _join(
+        [
+            _enc(s, "query_hidden", "query_mlp_hidden"),
+            _enc(s, "scout_hidden", "scout_mlp_hidden"),
+            _enc(s, "refine_hidden", "refine_mlp_hidden"),
+            _enc(s, "ffn_hidden", "ffn_dim"),
+        ]
+    ),
+    "Actor / critic MLP hidden": lambda s, h: _join(
+        [
+            _fmt(find_leaf(s, ("actor_hidden_dims", "actor_hidden"))),
+            _fmt(find_leaf(s, ("critic_hidden_dims", "critic_hidden"))),
+        ]
+    ),
+    "α_a / (K_p, K_d) / τ_max (N·m)": lambda s, h: _join(
+        [
+            _fmt(find_leaf(s, ("action_scale",))),
+            _join(
+                [
+                    _fmt(find_leaf(s, ("kp", "stiffness", "p_gain"))),
+                    _fmt(find_leaf(s, ("kd", "damping", "d_gain"))),
+                ],
+                ", ",
+            ),
+            _fmt(find_leaf(s, ("torque_limit", "tau_max", "effort_limit"))),
+        ]
+    ),
+    "Parallel envs (text)": lambda s, h: _num_envs(s),
+    "Episode length (s) (text)": lambda s, h: _fmt(
+        find_leaf(s, ("episode_length_s", "max_episode_length_s"))
+    ),
+    "Simulation / control rate (Hz) (text)": lambda s, h: _join(
+        [
+            _sim_rate(s),
+            _rate(s, ("control_hz", "policy_hz"), ("control_dt", "policy_dt")),
+        ]
+    ),
+    "Training iterations (text)": lambda s, h: _fmt(find_leaf(s, ("max_iterations", "num_iterations"))),
+}
+
+
+def _plain(cfg: DictConfig | None) -> dict | None:
+    return None if cfg is None else OmegaConf.to_container(cfg, resolve=True)
+
+
+def _repo_config(map_option: str) -> DictConfig | None:
+    """The repository's composed config for DELTA on ``map_option`` (None if it cannot compose)."""
+    try:
+        from deltaloco.config import compose
+
+        return compose(["encoder=delta", f"map={map_option}"])
+    except Exception:  # noqa: BLE001 - any compose failure means "not available", shown as a footnote
+        return None
+
+
+def build_settings(runset: RunSet, *, compose_fallback: bool = True) -> Table:
+    """Settings read from DELTA runs' configs (26x16 standard runs for everything but the high-res
+    map shape, which comes from a 41x25 run); without runs, from the repository's conf/ tree."""
+    t = Table(
+        "settings",
+        "Main policy, control and DELTA settings",
+        "Setting",
+        list(paper.SETTINGS),
+        [Column("value", "Value")],
+    )
+    std_runs = runset.select(encoder="DELTA", map_tag=STD_MAP)
+    high_runs = runset.select(encoder="DELTA", map_tag=HIGH_MAP)
+    std_cfgs = [r.config for r in std_runs]
+    high_cfgs = [r.config for r in high_runs]
+    for cfgs, option, tag in ((std_cfgs, "std", STD_MAP), (high_cfgs, "high", HIGH_MAP)):
+        if cfgs:
+            continue
+        src = _repo_config(option) if compose_fallback else None
+        cfgs.append(src)
+        t.note(
+            f"no DELTA {tag} run found: its values come from the repository's conf/ (encoder=delta map={option})"
+            if src is not None
+            else f"no DELTA {tag} run found and conf/ did not compose"
+        )
+    std_plain = [_plain(c) for c in std_cfgs]
+    high_plain = [_plain(c) for c in high_cfgs]
+    for label, getter in SETTINGS_SPEC.items():
+        values = sorted({v for s in std_plain for h in high_plain if (v := getter(s, h)) is not None})
+        cell = Cell(paper=PaperValue(text=paper.SETTINGS[label]))
+        if not values:
+            cell.text = "—"
+            cell.notes.append(t.note("not found in the config (docs/tables.md lists the keys read)"))
+        else:
+            cell.text = " | ".join(values)
+            if len(values) > 1:
+                cell.notes.append(t.note("differs across runs: all distinct values shown"))
+        t.cells[(label, "value")] = cell
+    return t

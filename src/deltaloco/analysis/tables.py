@@ -1,0 +1,411 @@
+"""Table specs and builders: which runs feed which cell, and how each cell is computed.
+
+All builders take a :class:`~deltaloco.analysis.runs.RunSet` and return a
+:class:`~deltaloco.analysis.render.Table`. Success rates are computed as fractions and shown in
+percent. Which runs a row uses (docs/tables.md has the full list):
+
+- sim, generalization, ablation: map 26x16, curriculum ``standard``;
+- fine: curriculum ``fine``, per map size;
+- efficiency: per (encoder, map size), any curriculum (timing does not depend on it).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from omegaconf import DictConfig
+
+from deltaloco.analysis import aggregate as agg
+from deltaloco.analysis import paper, settings
+from deltaloco.analysis.paper import PaperValue
+from deltaloco.analysis.render import Cell, Column, Table
+from deltaloco.analysis.runs import ENCODER_LABELS, EVAL_SR_PREFIX, Run, RunSet
+
+STD_MAP = "26x16"
+HIGH_MAP = "41x25"
+# Paper row label -> conf/encoder option name.
+ENCODER_OPTIONS: dict[str, str] = {label: name for name, label in ENCODER_LABELS.items()}
+# (value or None, note or None) for one run.
+PerRun = Callable[[Run], tuple[float | None, str | None]]
+# (encoder label, map tag, a run's config or None) -> encoder FLOPs per forward pass, or None.
+FlopsFn = Callable[[str, str, "DictConfig | None"], "float | None"]
+
+
+# ---------------------------------------------------------------- per-run values
+
+
+def _suite_rows(run: Run, suite: str, item: str):
+    ev = run.latest_evals
+    return ev[(ev["suite"] == suite) & (ev["item"] == item)]
+
+
+def eval_value(run: Run, suites: Sequence[str], item: str, column: str = "success_rate"):
+    """Episode-weighted ``column`` of ``item`` from the first suite that has it; for success rates,
+    falls back to the last in-training evaluation in metrics.csv (with a note saying so)."""
+    for suite in suites:
+        rows = _suite_rows(run, suite, item)
+        if not rows.empty and rows[column].notna().any():
+            return agg.episode_weighted(rows, column), None
+    col = EVAL_SR_PREFIX + item
+    if column == "success_rate" and col in run.metrics.columns:
+        ev = run.metrics.loc[run.metrics["evaluated"].astype(bool), ["iteration", col]].dropna()
+        if not ev.empty:
+            last = ev.iloc[-1]
+            return float(last[col]), (
+                "from the last in-training evaluation in metrics.csv (not a deltaloco.evaluate "
+                f"run), e.g. {run.name} at iteration {int(last['iteration'])}"
+            )
+    return None, None
+
+
+def sr(item: str, suites: Sequence[str] = ("training",)) -> PerRun:
+    return lambda run: eval_value(run, suites, item)
+
+
+def course_value(course: str, column: str) -> PerRun:
+    return lambda run: eval_value(run, ("courses",), course, column)
+
+
+def mean_of(per_runs: Sequence[PerRun]) -> PerRun:
+    """Per run, the mean of several per-run values (None unless all are present)."""
+
+    def f(run: Run):
+        vals, notes = zip(*(p(run) for p in per_runs))
+        if any(v is None for v in vals):
+            return None, None
+        return float(np.mean(vals)), next((n for n in notes if n), None)
+
+    return f
+
+
+# ---------------------------------------------------------------- cells
+
+
+def seed_cell(
+    table: Table,
+    runs: Sequence[Run],
+    per_run: PerRun,
+    *,
+    what: str,
+    paper_value: PaperValue | None,
+    scale: float = 100.0,
+    decimals: int = 1,
+) -> Cell:
+    """Mean ± sample std over the runs' per-run values; "—" + footnote when there are none."""
+    cell = Cell(paper=paper_value, decimals=decimals)
+    if not runs:
+        cell.notes.append(table.note(f"no finished run for {what}"))
+        return cell
+    vals, notes = [], set()
+    for run in runs:
+        v, n = per_run(run)
+        if v is not None:
+            vals.append(v * scale)
+        if n:
+            notes.add(n)
+    if not vals:
+        cell.notes.append(table.note(f"{what}: runs found but none has this evaluation"))
+        return cell
+    st = agg.seed_stats(vals)
+    cell.mean, cell.std, cell.n = st.mean, st.std, st.n
+    cell.notes += [table.note(n) for n in sorted(notes)]
+    return cell
+
+
+def _describe(enc: str, map_tag: str | None, curriculum: str | None) -> str:
+    parts = [enc]
+    if map_tag:
+        parts.append(map_tag)
+    if curriculum:
+        parts.append(f"curriculum={curriculum}")
+    return " ".join(parts)
+
+
+# ---------------------------------------------------------------- tab:sim
+
+
+def build_sim(runset: RunSet) -> Table:
+    cols = [
+        Column("continuous_avg", "Continuous avg. SR", "%"),
+        Column("stepping_stones", "Stepping Stones SR", "%"),
+        Column("gaps", "Gaps SR", "%"),
+        Column("grid_stones", "Grid Stones SR", "%"),
+        Column("overall_avg", "Overall avg. SR", "%"),
+        Column("iters_to_90", "Iterations to 90% SR"),
+        Column("hours_to_90", "Training time to 90% SR", "h"),
+    ]
+    t = Table("sim", "Simulation traversal performance and learning efficiency", "Policy", [], cols)
+    per: dict[str, PerRun] = {
+        "continuous_avg": mean_of([sr(x) for x in paper.CONTINUOUS_TERRAINS]),
+        "stepping_stones": sr("stepping_stones"),
+        "gaps": sr("gaps"),
+        "grid_stones": sr("grid_stones"),
+        "overall_avg": mean_of([sr(x) for x in paper.TRAINING_TERRAINS]),
+    }
+    for enc in ("MLP", "AME", "DELTA"):
+        t.rows.append(enc)
+        runs = runset.select(encoder=enc, map_tag=STD_MAP, curriculum="standard")
+        what = _describe(enc, STD_MAP, "standard")
+        for key, fn in per.items():
+            t.cells[(enc, key)] = seed_cell(t, runs, fn, what=what, paper_value=paper.SIM[enc][key])
+        it_cell, h_cell = iterations_cells(t, runs, what=what)
+        it_cell.paper = paper.SIM[enc]["iters_to_90"]
+        h_cell.paper = paper.SIM_HOURS_TO_90.get(enc)
+        t.cells[(enc, "iters_to_90")] = it_cell
+        t.cells[(enc, "hours_to_90")] = h_cell
+    t.note(
+        "SR: stage-10 success rate per training terrain, mean ± sample std over training seeds; "
+        "continuous avg. over hills/slope/stairs/steps/rough, overall avg. over all 8 terrains. "
+        f"Iterations to 90%: first evaluation completing {paper.SR_WINDOW} consecutive evaluations "
+        f"with mean stage-10 SR >= {paper.SR_THRESHOLD:.0%}; N/C: never reached within the logged iterations."
+    )
+    return t
+
+
+def iterations_cells(table: Table, runs: Sequence[Run], *, what: str) -> tuple[Cell, Cell]:
+    """(iterations to 90% SR, training hours to it) over seeds, with N/C handling.
+
+    All seeds converged: mean ± std. None converged: "N/C". Some: mean ± std over the converged
+    ones with "[k/n N/C]" appended (the hours cell likewise covers only the converged seeds).
+    """
+    it_cell, h_cell = Cell(decimals=0), Cell(decimals=2)
+    if not runs:
+        note = table.note(f"no finished run for {what}")
+        it_cell.notes.append(note)
+        h_cell.notes.append(note)
+        return it_cell, h_cell
+    iters, hours = [], []
+    for run in runs:
+        it = agg.run_iterations_to_threshold(
+            run.metrics, threshold=paper.SR_THRESHOLD, window=paper.SR_WINDOW
+        )
+        if it is not None:
+            iters.append(it)
+            hours.append(agg.training_time_until(run.metrics, it) / 3600.0)
+    n_nc = len(runs) - len(iters)
+    max_it = max(r.last_iteration or 0 for r in runs)
+    if not iters:
+        it_cell.text = h_cell.text = "N/C"
+        it_cell.extra = h_cell.extra = f" (n={len(runs)})"
+        note = table.note(f"{what}: N/C, criterion not reached within {max_it:,} iterations")
+        it_cell.notes.append(note)
+        h_cell.notes.append(note)
+        return it_cell, h_cell
+    for cell, vals in ((it_cell, iters), (h_cell, hours)):
+        st = agg.seed_stats(vals)
+        cell.mean, cell.std, cell.n = st.mean, st.std, st.n
+        if n_nc:
+            cell.extra = f" [{n_nc}/{len(runs)} N/C]"
+    return it_cell, h_cell
+
+
+# ---------------------------------------------------------------- tab:fine
+
+
+def build_fine(runset: RunSet) -> Table:
+    cols = [Column("standard", "Stepping-stone SR, standard", "%"), Column("fine", "Fine-grained", "%")]
+    t = Table("fine", "Stepping-stone SR under the fine-grained curriculum", "Policy / map", [], cols)
+    per = {
+        "standard": sr("stepping_stones", ("fine", "training")),
+        "fine": sr(paper.FINE_STEPPING_STONES, ("fine", "training")),
+    }
+    for map_tag in (STD_MAP, HIGH_MAP):
+        for enc in ("AME", "DELTA"):
+            row = f"{enc} {map_tag}"
+            t.rows.append(row)
+            runs = runset.select(encoder=enc, map_tag=map_tag, curriculum="fine")
+            what = _describe(enc, map_tag, "fine")
+            for key, fn in per.items():
+                pv = paper.FINE[(enc, map_tag)][key]
+                t.cells[(row, key)] = seed_cell(t, runs, fn, what=what, paper_value=pv)
+    return t
+
+
+# ---------------------------------------------------------------- tab:efficiency
+
+
+def default_flops_fn(encoder: str, map_tag: str, config: DictConfig | None) -> float | None:
+    """Encoder FLOPs per forward pass, counted by ``deltaloco.flops`` (its API, used read-only).
+
+    With a run's ``config``: that run's own encoder and map. Without: ``conf/encoder/<option>`` for
+    the label at map ``map_tag``. None (cell "—") while deltaloco.flops is not importable.
+    """
+    try:
+        flops = importlib.import_module("deltaloco.flops")
+    except ModuleNotFoundError:
+        return None
+    if config is None:
+        spec = flops.parse_map(map_tag)
+        return float(flops.count_flops(flops.build_encoder(ENCODER_OPTIONS[encoder], spec), spec))
+    from hydra.utils import instantiate
+
+    m = config.map
+    spec = flops.MapSpec(int(m.rows), int(m.cols), float(m.length_x), float(m.length_y))
+    enc = instantiate(
+        config.encoder,
+        map_rows=spec.rows,
+        map_cols=spec.cols,
+        map_length_x=spec.length_x,
+        map_length_y=spec.length_y,
+    )
+    return float(flops.count_flops(enc, spec))
+
+
+def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Table:
+    cols = [
+        Column("flops_m", "Encoder FLOPs", "M"),
+        Column("iter_time_s", "Mean iter. time", "s"),
+        Column("relative_speed", "Relative training speed", "×"),
+    ]
+    t = Table("efficiency", "Encoder FLOPs and wall-clock training efficiency", "Encoder / map", [], cols)
+    base_runs = runset.select(encoder="AME", map_tag=STD_MAP)
+    base = agg.seed_stats(agg.mean_iteration_time(r.metrics) for r in base_runs)
+    devices = sorted({r.device for r in runset.runs if r.device})
+    for map_tag in (STD_MAP, HIGH_MAP):
+        for enc in ("AME", "DELTA"):
+            row = f"{enc} {map_tag}"
+            t.rows.append(row)
+            pv = paper.EFFICIENCY[(enc, map_tag)]
+            runs = runset.select(encoder=enc, map_tag=map_tag)
+            what = _describe(enc, map_tag, None)
+            flops = flops_fn(enc, map_tag, runs[0].config if runs else None)
+            fc = Cell(paper=pv["flops_m"], decimals=3, exact=True)
+            if flops is None:
+                fc.notes.append(t.note("encoder FLOPs need deltaloco.flops (not importable)"))
+            else:
+                fc.mean = flops / 1e6
+            t.cells[(row, "flops_m")] = fc
+            t.cells[(row, "iter_time_s")] = seed_cell(
+                t,
+                runs,
+                lambda r: (agg.mean_iteration_time(r.metrics), None),
+                what=what,
+                paper_value=pv["iter_time_s"],
+                scale=1.0,
+                decimals=3,
+            )
+            rc = Cell(paper=pv["relative_speed"], decimals=2)
+            it = agg.seed_stats(agg.mean_iteration_time(r.metrics) for r in runs)
+            if it.n and base.n:
+                rc.mean, rc.n = base.mean / it.mean, it.n
+            else:
+                rc.notes.append(t.note(f"relative speed needs runs of both AME {STD_MAP} and {what}"))
+            t.cells[(row, "relative_speed")] = rc
+    t.note(
+        "Mean iteration time excludes iterations that evaluated or checkpointed; relative speed is "
+        f"mean iteration time of AME {STD_MAP} over that of the row (ratio of seed means). Runs of any "
+        "curriculum are pooled. Paper: RaiSim on an RTX 4060; ours on: " + (", ".join(devices) or "unknown")
+    )
+    return t
+
+
+# ---------------------------------------------------------------- tab:generalization
+
+
+def build_generalization(runset: RunSet) -> Table:
+    encs = ("MLP", "AME", "DELTA")
+    cols = []
+    for enc in encs:
+        cols += [
+            Column(f"{enc}:sr", f"{enc} SR", "%"),
+            Column(f"{enc}:progress", f"{enc} mean progress", "%"),
+        ]
+    rows = [f"Course {i}" for i in range(1, len(paper.COURSES) + 1)] + ["Average"]
+    t = Table(
+        "generalization", "Generalization on four unseen mixed evaluation courses", "Course", rows, cols
+    )
+    for enc in encs:
+        runs = runset.select(encoder=enc, map_tag=STD_MAP, curriculum="standard")
+        what = _describe(enc, STD_MAP, "standard")
+        for metric, column in (("sr", "success_rate"), ("progress", "mean_progress")):
+            per_course = [course_value(c, column) for c in paper.COURSES]
+            for row, fn in zip(rows, [*per_course, mean_of(per_course)]):
+                key = row.lower().replace(" ", "_")
+                pv = paper.GENERALIZATION[enc][key][metric]
+                t.cells[(row, f"{enc}:{metric}")] = seed_cell(t, runs, fn, what=what, paper_value=pv)
+    t.note("Average: per run, the mean over the four courses; then mean ± sample std over seeds.")
+    return t
+
+
+# ---------------------------------------------------------------- tab:ablation
+
+
+def pooled_episode_cell(
+    table: Table,
+    runs: Sequence[Run],
+    metric: str,
+    *,
+    what: str,
+    paper_value: PaperValue,
+    scale: float,
+    decimals: int,
+) -> Cell:
+    """Episode mean ± episode std pooled over eval seeds and training seeds (suite ``attention``,
+    else ``training``, item stepping_stones); ``extra`` gives the seeds and episodes."""
+    cell = Cell(paper=paper_value, decimals=decimals, exact=True)
+    if not runs:
+        cell.notes.append(table.note(f"no finished run for {what}"))
+        return cell
+    means, stds, counts, seeds = [], [], [], 0
+    for run in runs:
+        for suite in ("attention", "training"):
+            rows = _suite_rows(run, suite, "stepping_stones").dropna(subset=[f"{metric}_mean"])
+            if not rows.empty:
+                means += list(rows[f"{metric}_mean"] * scale)
+                stds += list(rows[f"{metric}_std"] * scale)
+                counts += list(rows["episodes"])
+                seeds += 1
+                break
+    if not counts:
+        cell.notes.append(table.note(f"{what}: no {metric} evaluation found"))
+        return cell
+    st = agg.pooled_stats(means, stds, counts)
+    cell.mean, cell.std, cell.n = st.mean, st.std, seeds
+    std_txt = f" ± {st.std:.{decimals}f}" if np.isfinite(st.std) else ""
+    cell.extra = f"{std_txt} (n={seeds}, {st.n} ep.)"
+    return cell
+
+
+def build_ablation(runset: RunSet) -> Table:
+    cols = [
+        Column("stepping_stones", "Stepping-stone SR", "%"),
+        Column("courses_avg", "Mixed-course avg. SR", "%"),
+        Column("gt_steppable", "GT steppable-surface ratio", "%"),
+        Column("ft_attention", "FT attention ratio", "×"),
+    ]
+    rows = list(paper.ABLATION)
+    t = Table("ablation", "Ablation of DELTA components", "Variant", rows, cols)
+    courses = mean_of([sr(c, ("courses",)) for c in paper.COURSES])
+    for enc in rows:
+        runs = runset.select(encoder=enc, map_tag=STD_MAP, curriculum="standard")
+        what = _describe(enc, STD_MAP, "standard")
+        pv = paper.ABLATION[enc]
+        t.cells[(enc, "stepping_stones")] = seed_cell(
+            t, runs, sr("stepping_stones"), what=what, paper_value=pv["stepping_stones"]
+        )
+        t.cells[(enc, "courses_avg")] = seed_cell(t, runs, courses, what=what, paper_value=pv["courses_avg"])
+        t.cells[(enc, "gt_steppable")] = pooled_episode_cell(
+            t, runs, "gt_steppable_ratio", what=what, paper_value=pv["gt_steppable"], scale=100.0, decimals=1
+        )
+        t.cells[(enc, "ft_attention")] = pooled_episode_cell(
+            t, runs, "ft_attention_ratio", what=what, paper_value=pv["ft_attention"], scale=1.0, decimals=2
+        )
+    t.note(
+        "SR columns: mean ± sample std over training seeds. GT steppable-surface ratio and FT attention "
+        "ratio: episode mean ± episode std pooled over all episodes of all seeds (as in the paper)."
+    )
+    return t
+
+
+def build_all(runset: RunSet, *, flops_fn: FlopsFn = default_flops_fn) -> list[Table]:
+    """Every table, in the paper's order of the result tables, settings last."""
+    return [
+        build_sim(runset),
+        build_fine(runset),
+        build_efficiency(runset, flops_fn=flops_fn),
+        build_generalization(runset),
+        build_ablation(runset),
+        settings.build_settings(runset),
+    ]

@@ -1,0 +1,45 @@
+"""Where the Hydra config tree lives and how to compose it outside of ``hydra.main``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+_REPO_CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+def conf_dir() -> Path:
+    """Absolute path of the ``conf/`` tree (repository root; the package is installed editable)."""
+    if not (_REPO_CONF / "config.yaml").is_file():
+        raise FileNotFoundError(
+            f"deltaloco's config tree was not found at {_REPO_CONF}. Install the package from a checkout "
+            "with `pip install -e .` so that conf/ sits beside src/."
+        )
+    return _REPO_CONF
+
+
+def group_options(group: str) -> list[str]:
+    """Names of the options of a config group, e.g. ``group_options("encoder") -> ["ame", "delta", ...]``."""
+    return sorted(p.stem for p in (conf_dir() / group).glob("*.yaml"))
+
+
+def compose(overrides: Sequence[str] = (), config_name: str = "config") -> DictConfig:
+    """Compose the config tree with Hydra's compose API (for tests, notebooks and tools)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        return hydra_compose(config_name=config_name, overrides=list(overrides))
+
+
+def resolve_device(device: str) -> str:
+    """Map ``"auto"`` to ``"cuda"`` when a GPU is visible, else ``"cpu"``; pass anything else through."""
+    if device != "auto":
+        return device
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"

@@ -1,0 +1,99 @@
+"""AME: dense attention-based map encoding (the paper's baseline, after He et al.).
+
+Every map cell is an attention candidate. A two-layer CNN over the normalised elevation channel gives
+per-cell features, concatenated with the cell's normalised (x, y, z) to a ``D``-dim token; a linear query
+from proprioception attends over all ``H*W`` tokens with multi-head attention; an output projection gives
+the embedding. The sizes reproduce the paper's encoder FLOPs exactly (27.570 M at 26x16, 67.910 M at
+41x25); docs/encoders.md has the breakdown.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from deltaloco.models.common import (
+    PROPRIO_DIM,
+    MapGeometry,
+    activation_factory,
+    check_hidden,
+    check_positive_int,
+)
+from deltaloco.models.map_norm import normalize_map
+
+
+class AmeEncoder(nn.Module):
+    """Dense map attention: ``forward(proprio (B, 48), elevation_map (B, H, W, 3) [m]) -> (B, D)``.
+
+    Defaults: CNN ``5x5 conv 1->16, ELU, 5x5 conv 16->(D-3)`` (zero padded, so one feature per cell),
+    ``D = 64``, 16 heads of width 4, per-cell key/value projections ``D -> D``, query ``Linear(48, D)``.
+    """
+
+    def __init__(
+        self,
+        *,
+        map_rows: int,
+        map_cols: int,
+        map_length_x: float,
+        map_length_y: float,
+        embed_dim: int = 64,
+        num_heads: int = 16,
+        cnn_channels: Sequence[int] = (16,),
+        kernel_size: int = 5,
+        activation: str = "elu",
+    ) -> None:
+        super().__init__()
+        self.geometry = MapGeometry(map_rows, map_cols, float(map_length_x), float(map_length_y))
+        check_positive_int("embed_dim", embed_dim)
+        check_positive_int("num_heads", num_heads)
+        if embed_dim % num_heads != 0 or embed_dim <= 3:
+            raise ValueError(
+                f"embed_dim must exceed 3 and be divisible by num_heads={num_heads}, got {embed_dim}"
+            )
+        if (
+            isinstance(kernel_size, bool)
+            or not isinstance(kernel_size, int)
+            or kernel_size < 1
+            or kernel_size % 2 == 0
+        ):
+            raise ValueError(
+                f"kernel_size must be an odd positive int (valid values: 1, 3, 5, ...), got {kernel_size!r}"
+            )
+        channels = [1, *check_hidden("cnn_channels", cnn_channels), embed_dim - 3]
+        act = activation_factory(activation)
+        layers: list[nn.Module] = []
+        for i, (a, b) in enumerate(zip(channels[:-1], channels[1:])):
+            layers.append(nn.Conv2d(a, b, kernel_size, padding=kernel_size // 2))
+            if i < len(channels) - 2:
+                layers.append(act())
+        self.cnn = nn.Sequential(*layers)
+        self.num_heads, self.head_dim = num_heads, embed_dim // num_heads
+        self.out_dim = embed_dim
+        self.query = nn.Linear(PROPRIO_DIM, embed_dim)
+        self.key = nn.Linear(embed_dim, embed_dim)
+        self.value = nn.Linear(embed_dim, embed_dim)
+        self.out = nn.Linear(embed_dim, embed_dim)
+
+    def forward_with_info(
+        self, proprio: torch.Tensor, elevation_map: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Embedding ``(B, D)`` and ``{"attention": (B, N_h, H*W)}`` (row-major cells, rows along x)."""
+        self.geometry.check(proprio, elevation_map)
+        b = proprio.shape[0]
+        m = normalize_map(elevation_map)
+        features = self.cnn(m[..., 2].unsqueeze(1))  # (B, D-3, H, W)
+        tokens = torch.cat((features.flatten(2).transpose(1, 2), m.reshape(b, -1, 3)), dim=-1)
+        keys = self.key(tokens).reshape(b, -1, self.num_heads, self.head_dim)
+        values = self.value(tokens).reshape(b, -1, self.num_heads, self.head_dim)
+        q = self.query(proprio).reshape(b, self.num_heads, self.head_dim)
+        logits = torch.einsum("bhe,bnhe->bhn", q, keys) / math.sqrt(self.head_dim)
+        attn = torch.softmax(logits, dim=-1)
+        context = torch.einsum("bhn,bnhe->bhe", attn, values).reshape(b, -1)
+        return self.out(context), {"attention": attn}
+
+    def forward(self, proprio: torch.Tensor, elevation_map: torch.Tensor) -> torch.Tensor:
+        """``proprio (B, 48)``, ``elevation_map (B, H, W, 3)`` [m, base frame] -> embedding ``(B, D)``."""
+        return self.forward_with_info(proprio, elevation_map)[0]

@@ -1,0 +1,362 @@
+"""DELTA: Deformable Elevation-based Local Terrain Attention (paper, Method section).
+
+A proprioceptive query ``q_0`` is refined through ``L`` deformable terrain-attention layers. In each
+layer every head ``h`` places ``K`` sampling points: query-conditioned offsets move the carried raw
+references ``r_l`` to ``r~_l``, a bounded scout patch at ``s0 = b(r~_l)`` proposes a geometry-aware
+refinement ``r_{l+1} = r~_l + dr``, tokens are encoded from patches at ``s_l = b(r_{l+1})`` (an adaptive
+centre/context patch in the last layer), and single-query multi-head cross-attention with head-specific
+keys/values updates the query. ``q_L`` is the terrain embedding. Design choices the paper leaves open
+are listed, with reasons, in docs/encoders.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from deltaloco.models.common import PROPRIO_DIM as _PROPRIO_DIM
+from deltaloco.models.common import MapGeometry, check_hidden, check_positive_int, mlp, rms_norm
+from deltaloco.models.map_norm import normalize_map
+from deltaloco.models.patch_sampling import (
+    centre_relative,
+    channels_first,
+    patch_offsets,
+    sample_patches_cf,
+)
+
+
+def base_grid_shape(num_points: int, aspect: float) -> tuple[int, int]:
+    """``(n_x, n_y)`` with ``n_x * n_y == num_points`` whose ratio ``n_x / n_y`` is closest (in log) to
+    ``aspect`` (the x/y ratio of the valid centre region), e.g. ``(8, 4)`` for 32 points, aspect 2.4."""
+    best = (num_points, 1)
+    for n_y in range(1, num_points + 1):
+        if num_points % n_y == 0:
+            n_x = num_points // n_y
+            if abs(math.log(n_x / n_y / aspect)) < abs(math.log(best[0] / best[1] / aspect)):
+                best = (n_x, n_y)
+    return best
+
+
+def initial_references(
+    num_heads: int, num_points: int, bound: torch.Tensor, jitter: float, seed: int
+) -> torch.Tensor:
+    """Fixed raw references ``r_0`` ``(N_h, K, 2)`` [m]: a regular grid over the valid centre region,
+    jittered by ``U(-jitter, jitter)`` grid spacings, dealt to heads by a seeded random permutation,
+    then mapped to raw space with ``b^-1(p) = l * atanh(p / l)`` so that ``b(r_0)`` is the grid."""
+    total = num_heads * num_points
+    lx, ly = float(bound[0]), float(bound[1])
+    n_x, n_y = base_grid_shape(total, lx / ly)
+    gen = torch.Generator().manual_seed(seed)
+    ax = torch.linspace(-lx, lx, 2 * n_x + 1, dtype=torch.float64)[1::2]
+    ay = torch.linspace(-ly, ly, 2 * n_y + 1, dtype=torch.float64)[1::2]
+    gx, gy = torch.meshgrid(ax, ay, indexing="ij")
+    grid = torch.stack((gx.reshape(-1), gy.reshape(-1)), dim=-1)
+    spacing = torch.tensor([2 * lx / n_x, 2 * ly / n_y], dtype=torch.float64)
+    grid = grid + (torch.rand(total, 2, generator=gen, dtype=torch.float64) * 2 - 1) * jitter * spacing
+    grid = grid[torch.randperm(total, generator=gen)]
+    lim = bound.to(torch.float64)
+    raw = lim * torch.atanh((grid / lim).clamp(-0.95, 0.95))
+    return raw.reshape(num_heads, num_points, 2).to(torch.float32)
+
+
+class PatchTokenEncoder(nn.Module):
+    """Terrain token from a ``P x P`` patch: ``[MLP(centre-relative z) ; centre xyz]`` -> ``(..., D)``.
+
+    Used with the shared scout MLP (scout patches and the token patches of layers ``0..L-2``) and, with
+    a ``9 x 9`` patch, as the final layer's plain encoder when adaptive patch encoding is off."""
+
+    def __init__(self, *, patch: int, embed_dim: int, hidden: Sequence[int], activation: str) -> None:
+        super().__init__()
+        self.net = mlp(patch * patch, hidden, embed_dim - 3, activation)
+
+    def forward(self, patch_xyz: torch.Tensor) -> torch.Tensor:
+        """``patch_xyz (B, N, P*P, 3)`` normalised -> token ``(B, N, D)``."""
+        centre = patch_xyz[:, :, patch_xyz.shape[2] // 2]
+        return torch.cat((self.net(centre_relative(patch_xyz[..., 2])), centre), dim=-1)
+
+
+class AdaptivePatchEncoder(nn.Module):
+    """Final-layer centre/context token: ``c = f_c(centre)``, ``u = f_ctx(context)``,
+    ``eta = sigmoid(f_g([c; u]))``, ``phi = c + eta * P_ctx(u)``, token ``[phi; centre xyz]``."""
+
+    def __init__(
+        self,
+        *,
+        patch: int,
+        centre: int,
+        embed_dim: int,
+        centre_hidden: Sequence[int],
+        context_hidden: Sequence[int],
+        activation: str,
+    ) -> None:
+        super().__init__()
+        feat = embed_dim - 3
+        lo = (patch - centre) // 2
+        rows = torch.arange(patch).reshape(-1, 1).expand(patch, patch)
+        cols = torch.arange(patch).reshape(1, -1).expand(patch, patch)
+        inner = ((rows >= lo) & (rows < lo + centre) & (cols >= lo) & (cols < lo + centre)).reshape(-1)
+        self.register_buffer("centre_index", torch.nonzero(inner).reshape(-1), persistent=False)
+        self.register_buffer("context_index", torch.nonzero(~inner).reshape(-1), persistent=False)
+        self.f_c = mlp(centre * centre, centre_hidden, feat, activation)
+        # u feeds both the gate and P_ctx; the activation keeps P_ctx(u) from collapsing into f_ctx.
+        self.f_ctx = mlp(
+            patch * patch - centre * centre, context_hidden, feat, activation, final_activation=True
+        )
+        self.f_g = nn.Linear(2 * feat, 1)
+        self.p_ctx = nn.Linear(feat, feat)
+
+    def forward(self, patch_xyz: torch.Tensor) -> torch.Tensor:
+        """``patch_xyz (B, N, P*P, 3)`` normalised -> token ``(B, N, D)``."""
+        rel = centre_relative(patch_xyz[..., 2])
+        c = self.f_c(rel.index_select(-1, self.centre_index))
+        u = self.f_ctx(rel.index_select(-1, self.context_index))
+        eta = torch.sigmoid(self.f_g(torch.cat((c, u), dim=-1)))
+        phi = c + eta * self.p_ctx(u)
+        return torch.cat((phi, patch_xyz[:, :, patch_xyz.shape[2] // 2]), dim=-1)
+
+
+class DeformableAttentionLayer(nn.Module):
+    """One layer's learned parts: offset head ``W_s``, refinement ``MLP_r``, head-specific K/V, ``W_o``,
+    residual + LN + FFN + LN. Sampling and token encoding are driven by :class:`DeltaEncoder`."""
+
+    def __init__(
+        self,
+        *,
+        embed_dim: int,
+        num_heads: int,
+        num_points: int,
+        refine_hidden: Sequence[int],
+        ffn_hidden: Sequence[int],
+        activation: str,
+        query_offsets: bool,
+        refinement: bool,
+    ) -> None:
+        super().__init__()
+        self.num_heads, self.head_dim = num_heads, embed_dim // num_heads
+        self.offset = nn.Linear(embed_dim, num_heads * num_points * 2) if query_offsets else None
+        self.refine = mlp(2 * embed_dim, refine_hidden, 2, activation) if refinement else None
+        # Zero-initialised offset heads: training starts from the base grid (tanh'(0) = 1 keeps gradients).
+        for head in (self.offset, None if self.refine is None else self.refine[-1]):
+            if head is not None:
+                nn.init.zeros_(head.weight)
+                nn.init.zeros_(head.bias)
+        bound = 1.0 / math.sqrt(embed_dim)
+        self.w_k = nn.Parameter(torch.empty(num_heads, embed_dim, self.head_dim).uniform_(-bound, bound))
+        self.w_v = nn.Parameter(torch.empty(num_heads, embed_dim, self.head_dim).uniform_(-bound, bound))
+        self.b_k = nn.Parameter(torch.zeros(num_heads, 1, self.head_dim))
+        self.b_v = nn.Parameter(torch.zeros(num_heads, 1, self.head_dim))
+        self.out = nn.Linear(embed_dim, embed_dim)
+        self.norm1 = nn.LayerNorm(embed_dim)
+        self.ffn = mlp(embed_dim, ffn_hidden, embed_dim, activation)
+        self.norm2 = nn.LayerNorm(embed_dim)
+
+    def attend(self, query: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``query (B, D)``, ``tokens (B, N_h, K, D)`` (head h's tokens only feed head h) ->
+        (next query ``(B, D)``, attention ``(B, N_h, K)``)."""
+        b = query.shape[0]
+        keys = torch.einsum("bhkd,hde->bhke", tokens, self.w_k) + self.b_k
+        values = rms_norm(torch.einsum("bhkd,hde->bhke", tokens, self.w_v) + self.b_v)
+        q = query.reshape(b, self.num_heads, self.head_dim)
+        logits = torch.einsum("bhe,bhke->bhk", q, keys) / math.sqrt(self.head_dim)
+        attn = torch.softmax(logits, dim=-1)
+        context = torch.einsum("bhk,bhke->bhe", attn, values).reshape(b, -1)
+        q_hat = self.norm1(query + self.out(context))
+        return self.norm2(q_hat + self.ffn(q_hat)), attn
+
+
+class DeltaEncoder(nn.Module):
+    """DELTA terrain encoder: ``forward(proprio (B, 48), elevation_map (B, H, W, 3) [m]) -> (B, D)``.
+
+    Defaults are the paper's settings (L=3, D=64, N_h=4, K=8, P_s=3, P=9, centre 3x3, patch step
+    0.08 m, gamma=0.25, scout/refinement MLPs [64], FFN [256]). Sampling locations are metres in the
+    base frame. Ablations: ``scout_refinement=False`` (no scout patch or ``MLP_r``: ``s = b(r~)``),
+    ``adaptive_patch=False`` (final layer: one MLP on the plain 9x9 centre-relative patch),
+    ``deformable=False`` (fixed sampling at ``b(r_0)`` in every layer; requires
+    ``scout_refinement=False``, since a scout refinement is itself a deformation).
+    """
+
+    def __init__(
+        self,
+        *,
+        map_rows: int,
+        map_cols: int,
+        map_length_x: float,
+        map_length_y: float,
+        num_layers: int = 3,
+        embed_dim: int = 64,
+        num_heads: int = 4,
+        num_points: int = 8,
+        scout_patch: int = 3,
+        final_patch: int = 9,
+        centre_patch: int = 3,
+        patch_step: float = 0.08,
+        offset_scale: float = 0.25,
+        query_hidden: Sequence[int] = (),
+        scout_hidden: Sequence[int] = (64,),
+        refine_hidden: Sequence[int] = (64,),
+        centre_hidden: Sequence[int] = (64,),
+        context_hidden: Sequence[int] = (),
+        final_hidden: Sequence[int] = (64,),
+        ffn_hidden: Sequence[int] = (256,),
+        activation: str = "elu",
+        reference_jitter: float = 0.1,
+        reference_seed: int = 0,
+        scout_refinement: bool = True,
+        adaptive_patch: bool = True,
+        deformable: bool = True,
+    ) -> None:
+        super().__init__()
+        self.geometry = MapGeometry(map_rows, map_cols, float(map_length_x), float(map_length_y))
+        for name, value in (("num_layers", num_layers), ("embed_dim", embed_dim), ("num_heads", num_heads)):
+            check_positive_int(name, value)
+        check_positive_int("num_points", num_points)
+        if embed_dim % num_heads != 0 or embed_dim <= 3:
+            raise ValueError(
+                f"embed_dim must exceed 3 and be divisible by num_heads={num_heads}, got {embed_dim}"
+            )
+        if not 0 < centre_patch < final_patch or centre_patch % 2 == 0:
+            raise ValueError(
+                f"centre_patch must be odd and smaller than final_patch={final_patch}, got {centre_patch}"
+            )
+        if not offset_scale > 0 or not reference_jitter >= 0 or not reference_jitter < 0.5:
+            raise ValueError(
+                f"offset_scale must be > 0 [m] and reference_jitter in [0, 0.5) grid spacings, "
+                f"got {offset_scale!r}, {reference_jitter!r}"
+            )
+        if not deformable and scout_refinement:
+            raise ValueError(
+                "deformable=False (fixed sampling) removes all offsets, so scout_refinement must be False; "
+                "valid combinations: deformable=True with scout_refinement in {True, False}, or both False"
+            )
+        flags = (
+            ("scout_refinement", scout_refinement),
+            ("adaptive_patch", adaptive_patch),
+            ("deformable", deformable),
+        )
+        for name, value in flags:
+            if not isinstance(value, bool):
+                raise ValueError(f"{name} must be True or False, got {value!r}")
+        hidden = {
+            k: check_hidden(k, v)
+            for k, v in dict(
+                query_hidden=query_hidden,
+                scout_hidden=scout_hidden,
+                refine_hidden=refine_hidden,
+                centre_hidden=centre_hidden,
+                context_hidden=context_hidden,
+                final_hidden=final_hidden,
+                ffn_hidden=ffn_hidden,
+            ).items()
+        }
+        self.num_layers, self.num_heads, self.num_points = num_layers, num_heads, num_points
+        self.out_dim = embed_dim
+        self.offset_scale = float(offset_scale)
+        self.scout_refinement, self.adaptive_patch, self.deformable = (
+            scout_refinement,
+            adaptive_patch,
+            deformable,
+        )
+
+        # Every patch centre s satisfies |s| < l, so the largest patch (half-width h) stays on the map.
+        half_width = (max(scout_patch, final_patch) - 1) / 2 * patch_step
+        bound = torch.tensor([map_length_x / 2 - half_width, map_length_y / 2 - half_width])
+        if not bool((bound > 0).all()):
+            raise ValueError(
+                f"a {max(scout_patch, final_patch)}x{max(scout_patch, final_patch)} patch with step "
+                f"{patch_step} m does not fit in a {map_length_x} x {map_length_y} m map; "
+                f"valid: map lengths > {2 * half_width:.3f} m"
+            )
+        self.register_buffer("bound", bound)
+        self.register_buffer("scout_offsets", patch_offsets(scout_patch, patch_step))
+        self.register_buffer("final_offsets", patch_offsets(final_patch, patch_step))
+        self.register_buffer(
+            "reference", initial_references(num_heads, num_points, bound, reference_jitter, reference_seed)
+        )
+
+        self.query = nn.Sequential(
+            mlp(_PROPRIO_DIM, hidden["query_hidden"], embed_dim, activation), nn.LayerNorm(embed_dim)
+        )
+        self.scout = PatchTokenEncoder(
+            patch=scout_patch, embed_dim=embed_dim, hidden=hidden["scout_hidden"], activation=activation
+        )
+        if adaptive_patch:
+            self.final = AdaptivePatchEncoder(
+                patch=final_patch,
+                centre=centre_patch,
+                embed_dim=embed_dim,
+                centre_hidden=hidden["centre_hidden"],
+                context_hidden=hidden["context_hidden"],
+                activation=activation,
+            )
+        else:
+            self.final = PatchTokenEncoder(
+                patch=final_patch, embed_dim=embed_dim, hidden=hidden["final_hidden"], activation=activation
+            )
+        self.layers = nn.ModuleList(
+            DeformableAttentionLayer(
+                embed_dim=embed_dim,
+                num_heads=num_heads,
+                num_points=num_points,
+                refine_hidden=hidden["refine_hidden"],
+                ffn_hidden=hidden["ffn_hidden"],
+                activation=activation,
+                query_offsets=deformable,
+                refinement=scout_refinement,
+            )
+            for _ in range(num_layers)
+        )
+
+    def bound_locations(self, raw: torch.Tensor) -> torch.Tensor:
+        """``b(r) = l * tanh(r / l)`` per axis: raw references ``(..., 2)`` [m] -> patch centres [m]."""
+        return self.bound * torch.tanh(raw / self.bound)
+
+    def forward_with_info(
+        self, proprio: torch.Tensor, elevation_map: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Embedding ``(B, D)`` and a dict of ``(B, L, N_h, K, 2)`` [m, base frame] tensors
+        ``sampling_locations`` (s_l), ``scout_locations`` (s0_l), ``refined_references`` (r_{l+1}),
+        plus ``attention (B, L, N_h, K)``. Without scouts, scout locations equal sampling locations."""
+        g = self.geometry
+        g.check(proprio, elevation_map)
+        b, n = proprio.shape[0], self.num_heads * self.num_points
+        map_cf = channels_first(normalize_map(elevation_map))
+        query = self.query(proprio)
+        raw = self.reference.reshape(1, n, 2).expand(b, n, 2)
+        samples, scouts, refs, attns = [], [], [], []
+        for index, layer in enumerate(self.layers):
+            if layer.offset is not None:
+                raw = raw + self.offset_scale * torch.tanh(layer.offset(query)).reshape(b, n, 2)
+            scout = self.bound_locations(raw)
+            if layer.refine is not None:
+                patch = sample_patches_cf(map_cf, scout, self.scout_offsets, g.length_x, g.length_y)
+                pair = torch.cat((query.unsqueeze(1).expand(b, n, query.shape[1]), self.scout(patch)), dim=-1)
+                raw = raw + self.offset_scale * torch.tanh(layer.refine(pair))
+                centres = self.bound_locations(raw)
+            else:
+                centres = scout
+            if index == self.num_layers - 1:
+                patch = sample_patches_cf(map_cf, centres, self.final_offsets, g.length_x, g.length_y)
+                tokens = self.final(patch)
+            else:
+                patch = sample_patches_cf(map_cf, centres, self.scout_offsets, g.length_x, g.length_y)
+                tokens = self.scout(patch)
+            query, attn = layer.attend(query, tokens.reshape(b, self.num_heads, self.num_points, -1))
+            samples.append(centres)
+            scouts.append(scout)
+            refs.append(raw)
+            attns.append(attn)
+        shape = (b, self.num_layers, self.num_heads, self.num_points, 2)
+        info = {
+            "sampling_locations": torch.stack(samples, 1).reshape(shape),
+            "scout_locations": torch.stack(scouts, 1).reshape(shape),
+            "refined_references": torch.stack(refs, 1).reshape(shape),
+            "attention": torch.stack(attns, 1),
+        }
+        return query, info
+
+    def forward(self, proprio: torch.Tensor, elevation_map: torch.Tensor) -> torch.Tensor:
+        """``proprio (B, 48)``, ``elevation_map (B, H, W, 3)`` [m, base frame] -> embedding ``(B, D)``."""
+        return self.forward_with_info(proprio, elevation_map)[0]

@@ -1,0 +1,231 @@
+"""The rsl-rl model that wraps a terrain encoder: ``mu = MLP([p; e])``, ``e = encoder(p, M)``.
+
+rsl-rl picks it by ``class_name: deltaloco.models.terrain_model:TerrainModel`` for both actor and critic.
+Like rsl-rl's ``CNNModel`` it subclasses ``MLPModel`` and overrides only how the latent is built (and the
+export wrappers); distributions, log-probs, KL and normalisation come from ``MLPModel``.
+
+Each observation set has one group of width ``48 + H*W*3`` = ``cat([p, M.flatten()])``
+(docs/architecture.md). ``p`` is normalised by the model's ``obs_normalizer`` (if enabled) and fed both to
+the encoder and to the head; the map goes to the encoder un-normalised (encoders normalise it).
+
+Sharing the encoder between actor and critic (:meth:`TerrainModel.borrow_encoder`): the critic drops its
+own encoder and keeps a plain, unregistered reference to the actor's. The encoder's parameters are then
+returned by ``actor.parameters()`` only, so PPO's ``chain(actor.parameters(), critic.parameters())``
+optimizer holds each of them once, ``critic.state_dict()`` carries no copy of them, and moving/mode
+switching reaches them through the actor (PPO always handles both models together).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from typing import Any
+
+import hydra.utils
+import torch
+from rsl_rl.models import MLPModel
+from rsl_rl.modules import HiddenState
+from tensordict import TensorDict
+from torch import nn
+
+from deltaloco.models.common import PROPRIO_DIM
+
+
+class TerrainModel(MLPModel):
+    """rsl-rl model ``obs[group] (B, 48 + H*W*3) -> (B, output_dim)`` through a terrain encoder.
+
+    Args (besides ``MLPModel``'s ``obs, obs_groups, obs_set, output_dim, hidden_dims, activation,
+    obs_normalization, distribution_cfg``):
+        encoder_cfg: Hydra config of the encoder (``_target_`` plus options, e.g. ``conf/encoder/delta.yaml``);
+            built with the map shape below.
+        map_rows, map_cols: H, W.
+        map_length_x, map_length_y: map extent [m].
+    """
+
+    def __init__(
+        self,
+        obs: TensorDict,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        hidden_dims: tuple[int, ...] | list[int] = (256, 128),
+        activation: str = "elu",
+        obs_normalization: bool = False,
+        distribution_cfg: dict | None = None,
+        *,
+        encoder_cfg: Mapping[str, Any],
+        map_rows: int,
+        map_cols: int,
+        map_length_x: float,
+        map_length_y: float,
+    ) -> None:
+        if not isinstance(encoder_cfg, Mapping) or "_target_" not in encoder_cfg:
+            raise ValueError(
+                f"encoder_cfg must be a mapping with a '_target_' (conf/encoder/*.yaml), got {encoder_cfg!r}"
+            )
+        self.map_rows, self.map_cols = int(map_rows), int(map_cols)
+        self.map_length_x, self.map_length_y = float(map_length_x), float(map_length_y)
+        self.proprio_dim = PROPRIO_DIM
+        encoder = hydra.utils.instantiate(
+            dict(encoder_cfg),
+            map_rows=self.map_rows,
+            map_cols=self.map_cols,
+            map_length_x=self.map_length_x,
+            map_length_y=self.map_length_y,
+        )
+        self.embedding_dim = int(encoder.out_dim)
+        super().__init__(
+            obs, obs_groups, obs_set, output_dim, hidden_dims, activation, obs_normalization, distribution_cfg
+        )
+        self.encoder = encoder
+        self.encoder_shared = False
+
+    @property
+    def input_dim(self) -> int:
+        """Width of the flat observation group: ``48 + H*W*3``."""
+        return self.proprio_dim + self.map_rows * self.map_cols * 3
+
+    def split(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``x (B, 48 + H*W*3) -> (p (B, 48), M (B, H, W, 3))``."""
+        return x[:, : self.proprio_dim], x[:, self.proprio_dim :].reshape(-1, self.map_rows, self.map_cols, 3)
+
+    def get_latent(
+        self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state: HiddenState = None
+    ) -> torch.Tensor:
+        """``[normalised p; encoder(normalised p, M)]`` of shape ``(B, 48 + D)``."""
+        proprio, elevation_map = self.split(obs[self.obs_groups[0]])
+        proprio = self.obs_normalizer(proprio)
+        return torch.cat([proprio, self.encoder(proprio, elevation_map)], dim=-1)
+
+    def encode_with_info(self, x: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Encoder embedding ``(B, D)`` and its analysis info for flat observations ``x (B, 48 + H*W*3)``,
+        with the same proprio normalisation the policy uses."""
+        proprio, elevation_map = self.split(x)
+        return self.encoder.forward_with_info(self.obs_normalizer(proprio), elevation_map)
+
+    def borrow_encoder(self, lender: TerrainModel) -> None:
+        """Use ``lender``'s encoder instance instead of this model's own (see the module docstring)."""
+        if not isinstance(lender, TerrainModel):
+            raise ValueError(
+                f"can only share the encoder of another TerrainModel, got {type(lender).__name__}"
+            )
+        mine = (self.map_rows, self.map_cols, self.map_length_x, self.map_length_y, self.embedding_dim)
+        theirs = (
+            lender.map_rows,
+            lender.map_cols,
+            lender.map_length_x,
+            lender.map_length_y,
+            lender.embedding_dim,
+        )
+        if mine != theirs or type(lender.encoder) is not type(self.encoder):
+            raise ValueError(
+                "actor and critic must use the same encoder config and map to share the encoder: "
+                f"{type(self.encoder).__name__}{mine} vs {type(lender.encoder).__name__}{theirs}"
+            )
+        del self._modules["encoder"]
+        # A plain instance attribute, not a registered submodule: parameters()/state_dict() skip it.
+        object.__setattr__(self, "encoder", lender.encoder)
+        self.encoder_shared = True
+
+    def update_normalization(self, obs: TensorDict) -> None:
+        """Update the proprio normaliser from a batch of flat observations (the map is not normalised here)."""
+        if self.obs_normalization:
+            self.obs_normalizer.update(obs[self.obs_groups[0]][:, : self.proprio_dim])  # type: ignore
+
+    def as_jit(self) -> nn.Module:
+        """TorchScript-ready wrapper ``forward(obs (B, 48 + H*W*3)) -> mean action (B, output_dim)``."""
+        return _TorchTerrainModel(self)
+
+    def as_onnx(self, verbose: bool = False) -> nn.Module:
+        """ONNX-export wrapper with input ``obs (1, 48 + H*W*3)`` and output ``actions``."""
+        return _OnnxTerrainModel(self, verbose)
+
+    def _get_obs_dim(
+        self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str
+    ) -> tuple[list[str], int]:
+        groups = list(obs_groups[obs_set])
+        if len(groups) != 1:
+            raise ValueError(
+                f"TerrainModel takes exactly one observation group per set (cat(proprio, map)); "
+                f"set {obs_set!r} has {groups}. Valid groups: {list(obs.keys())}"
+            )
+        shape = tuple(obs[groups[0]].shape)
+        expected = self.proprio_dim + self.map_rows * self.map_cols * 3
+        if len(shape) != 2 or shape[1] != expected:
+            raise ValueError(
+                f"observation group {groups[0]!r} has shape {shape}; expected (N, {expected}) = "
+                f"(N, 48 + {self.map_rows}*{self.map_cols}*3) for the configured map"
+            )
+        return groups, self.proprio_dim
+
+    def _get_latent_dim(self) -> int:
+        return self.proprio_dim + self.embedding_dim
+
+
+def _scriptable(encoder: nn.Module, proprio_dim: int, rows: int, cols: int) -> nn.Module:
+    encoder = copy.deepcopy(encoder).cpu().eval()
+    try:
+        return torch.jit.script(encoder)
+    except Exception:  # noqa: BLE001 - TorchScript raises many error types for unsupported Python
+        # Encoders that do not script (dynamic Python) are traced; their control flow is shape-static.
+        example = (torch.zeros(2, proprio_dim), torch.zeros(2, rows, cols, 3))
+        return torch.jit.trace(encoder, example, check_trace=False)
+
+
+class _TorchTerrainModel(nn.Module):
+    def __init__(self, model: TerrainModel) -> None:
+        super().__init__()
+        self.proprio_dim = model.proprio_dim
+        self.rows, self.cols = model.map_rows, model.map_cols
+        self.obs_normalizer = copy.deepcopy(model.obs_normalizer).cpu()
+        self.encoder = _scriptable(model.encoder, model.proprio_dim, model.map_rows, model.map_cols)
+        self.mlp = copy.deepcopy(model.mlp).cpu()
+        if model.distribution is not None:
+            self.deterministic_output = model.distribution.as_deterministic_output_module()
+        else:
+            self.deterministic_output = nn.Identity()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        proprio = self.obs_normalizer(x[:, : self.proprio_dim])
+        elevation_map = x[:, self.proprio_dim :].reshape(-1, self.rows, self.cols, 3)
+        latent = torch.cat([proprio, self.encoder(proprio, elevation_map)], dim=-1)
+        return self.deterministic_output(self.mlp(latent))
+
+    @torch.jit.export
+    def reset(self) -> None:
+        pass
+
+
+class _OnnxTerrainModel(nn.Module):
+    is_recurrent: bool = False
+
+    def __init__(self, model: TerrainModel, verbose: bool) -> None:
+        super().__init__()
+        self.verbose = verbose
+        self.proprio_dim = model.proprio_dim
+        self.rows, self.cols = model.map_rows, model.map_cols
+        self.input_size = model.input_dim
+        self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
+        self.encoder = copy.deepcopy(model.encoder)
+        self.mlp = copy.deepcopy(model.mlp)
+        if model.distribution is not None:
+            self.deterministic_output = model.distribution.as_deterministic_output_module()
+        else:
+            self.deterministic_output = nn.Identity()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        proprio = self.obs_normalizer(x[:, : self.proprio_dim])
+        elevation_map = x[:, self.proprio_dim :].reshape(-1, self.rows, self.cols, 3)
+        latent = torch.cat([proprio, self.encoder(proprio, elevation_map)], dim=-1)
+        return self.deterministic_output(self.mlp(latent))
+
+    def get_dummy_inputs(self) -> tuple[torch.Tensor]:
+        return (torch.zeros(1, self.input_size),)
+
+    @property
+    def input_names(self) -> list[str]:
+        return ["obs"]
+
+    @property
+    def output_names(self) -> list[str]:
+        return ["actions"]

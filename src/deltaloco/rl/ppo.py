@@ -1,0 +1,143 @@
+"""rsl-rl PPO plus the paper's temporal action-mean smoothness regularisation and encoder sharing.
+
+The added loss term is ``smoothness_coef * L_s`` with
+
+    L_s = sum_{t,i} m_{t,i} || mu(o_{t+1,i}) - mu(o_{t,i}) ||^2 / sum_{t,i} m_{t,i},   m_{t,i} = 1 - done_{t,i},
+
+over consecutive rollout steps ``t, t+1`` of env ``i`` that lie in the same episode (``done_t`` means
+``o_{t+1}`` already belongs to the next episode), ``mu`` the actor's action mean on the noisy ``policy``
+observation and ``||.||^2`` the squared norm over the 12 joints.
+
+rsl-rl's ``PPO.update`` computes its loss inline, so the term is added through the optimizer: each
+mini-batch update calls ``optimizer.zero_grad()`` right before ``loss.backward()``; our wrapper zeroes the
+gradients and then back-propagates ``smoothness_coef * L_s`` of one env chunk (``N / num_mini_batches``
+envs, all ``T`` steps, a fresh env permutation per epoch). PPO's backward then adds its own gradients, and
+the same clipping and optimizer step apply to the sum: exactly the gradient of ``PPO loss + coef * L_s``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.models import MLPModel
+from rsl_rl.storage import RolloutStorage
+
+from deltaloco.models.terrain_model import TerrainModel
+
+
+def smoothness_loss(mu: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
+    """Mean squared action-mean change between consecutive steps of the same episode.
+
+    Args:
+        mu: ``(T, n, A)`` action means of ``n`` envs over ``T`` consecutive steps.
+        dones: ``(T, n)`` done flags of those steps (nonzero: step ``t`` ended its episode).
+
+    Returns:
+        scalar ``sum(m * ||mu[t+1] - mu[t]||^2) / max(sum(m), 1)`` with ``m = 1 - done[t]``, ``t < T - 1``.
+    """
+    if mu.dim() != 3 or dones.shape != mu.shape[:2]:
+        raise ValueError(f"mu must be (T, n, A) and dones (T, n); got {tuple(mu.shape)} and {tuple(dones.shape)}")
+    valid = (dones[:-1] == 0).to(mu.dtype)
+    sq = (mu[1:] - mu[:-1]).pow(2).sum(dim=-1)
+    return (valid * sq).sum() / valid.sum().clamp(min=1.0)
+
+
+class _RegularisedOptimizer:
+    """Delegates to a torch optimizer; ``zero_grad`` also accumulates the regulariser's gradient."""
+
+    def __init__(self, optimizer: torch.optim.Optimizer, after_zero_grad: Callable[[], None]) -> None:
+        self.inner = optimizer
+        self.after_zero_grad = after_zero_grad
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        self.inner.zero_grad(set_to_none=set_to_none)
+        self.after_zero_grad()
+
+    def step(self, closure: Callable | None = None) -> Any:
+        return self.inner.step(closure)
+
+    @property
+    def param_groups(self) -> list[dict]:
+        return self.inner.param_groups
+
+    def state_dict(self) -> dict:
+        return self.inner.state_dict()
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self.inner.load_state_dict(state_dict)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+class SmoothPPO(PPO):
+    """rsl-rl ``PPO`` with ``smoothness_coef`` (>= 0) and ``share_encoder`` (actor and critic use one
+    encoder instance; both must be :class:`TerrainModel`). Every other argument is rsl-rl PPO's."""
+
+    def __init__(
+        self,
+        actor: MLPModel,
+        critic: MLPModel,
+        storage: RolloutStorage,
+        *,
+        smoothness_coef: float = 0.0,
+        share_encoder: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        if not smoothness_coef >= 0.0:
+            raise ValueError(f"smoothness_coef must be >= 0, got {smoothness_coef!r}")
+        if share_encoder:
+            if not (isinstance(actor, TerrainModel) and isinstance(critic, TerrainModel)):
+                raise ValueError(
+                    "share_encoder=true needs TerrainModel actor and critic "
+                    f"(class_name deltaloco.models.terrain_model:TerrainModel), got "
+                    f"{type(actor).__name__} and {type(critic).__name__}"
+                )
+            # Before PPO builds its optimizer, so the shared parameters enter it once.
+            critic.borrow_encoder(actor)
+        super().__init__(actor, critic, storage, **kwargs)
+        self.smoothness_coef = float(smoothness_coef)
+        self.optimizer = _RegularisedOptimizer(self.optimizer, self._smoothness_backward)  # type: ignore[assignment]
+        self._plan: torch.Tensor | None = None
+        self._calls = 0
+        self._smooth_sum: torch.Tensor | None = None
+
+    def update(self) -> dict[str, float]:
+        """rsl-rl's update with the smoothness gradient added per mini-batch; adds ``smoothness`` (L_s,
+        unweighted, mean over mini-batches) to the loss dict when the coefficient is positive."""
+        active = self.smoothness_coef > 0.0 and self.storage.num_transitions_per_env >= 2
+        if active:
+            n_env = self.storage.num_envs
+            keys = torch.rand(self.num_learning_epochs, n_env, device=self.device)
+            self._plan = keys.argsort(dim=1)
+            self._calls = 0
+            self._smooth_sum = torch.zeros((), device=self.device)
+        try:
+            loss_dict = super().update()
+        finally:
+            self._plan = None
+        if active:
+            loss_dict["smoothness"] = float(self._smooth_sum) / max(self._calls, 1)
+        return loss_dict
+
+    def _smoothness_backward(self) -> None:
+        if self._plan is None:
+            return
+        epoch, mb = divmod(self._calls, self.num_mini_batches)
+        chunk = max(1, self.storage.num_envs // self.num_mini_batches)
+        perm = self._plan[epoch % self._plan.shape[0]]
+        start = (mb * chunk) % self.storage.num_envs
+        envs = perm[start : start + chunk]
+        obs = self.storage.observations[:, envs]
+        steps = obs.batch_size[0]
+        with torch.amp.autocast(  # type: ignore[attr-defined]
+            device_type=torch.device(self.device).type, enabled=self.use_mixed_precision, dtype=torch.bfloat16
+        ):
+            mu = self.actor(obs.flatten(0, 1)).reshape(steps, envs.numel(), -1)
+            loss = smoothness_loss(mu.float(), self.storage.dones[:, envs, 0])
+        (self.smoothness_coef * loss).backward()
+        self._smooth_sum = self._smooth_sum + loss.detach()
+        self._calls += 1

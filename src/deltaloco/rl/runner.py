@@ -1,0 +1,215 @@
+"""rsl-rl's ``OnPolicyRunner`` writing our run directory (docs/architecture.md "Run directory").
+
+``learn()`` is rsl-rl's own loop. Two thin overrides hook into it:
+
+- the logger (:class:`RunLogger`, an rsl-rl ``Logger``) turns every iteration into one ``metrics.csv`` row,
+  a progress line, log-writer scalars and ``status.json``, and runs the periodic evaluation;
+- ``save``/``load`` put checkpoints in ``<run>/checkpoints/model_<it>.pt`` with the curriculum state.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from rsl_rl.env import VecEnv
+from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils.logger import Logger
+
+from deltaloco.rl.logging import MetricsTable, Progress, progress_line, write_status
+
+Evaluator = Callable[..., Mapping[str, float]]
+"""``evaluator(policy=actor, iteration=it) -> {terrain_name: stage-10 success rate in [0, 1]}``."""
+
+
+def _mean(values: list[torch.Tensor | float]) -> float:
+    flat = [torch.as_tensor(v, dtype=torch.float32).reshape(-1).cpu() for v in values]
+    return float(torch.cat(flat).mean()) if flat else float("nan")
+
+
+class RunLogger(Logger):
+    """rsl-rl ``Logger`` whose ``log`` writes ``metrics.csv`` / ``status.json`` and prints one line."""
+
+    def __init__(self, *, runner: DeltaRunner, metrics: MetricsTable, status: dict[str, Any], **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.runner = runner
+        self.metrics = metrics
+        self.status = status
+        self.progress: Progress | None = None
+        self.env_steps_offset = 0  # env steps before this process (resume)
+        self._reward_sum = torch.zeros((), device=self.device)
+        self._reward_steps = 0
+
+    def process_env_step(self, rewards, dones, extras, intrinsic_rewards=None) -> None:  # noqa: ANN001
+        super().process_env_step(rewards, dones, extras, intrinsic_rewards)
+        self._reward_sum += rewards.float().mean()
+        self._reward_steps += 1
+
+    def log(
+        self,
+        it: int,
+        start_it: int,
+        total_it: int,
+        collect_time: float,
+        learn_time: float,
+        loss_dict: dict,
+        learning_rate: float,
+        action_std: torch.Tensor,
+        rnd_weight: float | None,
+        **_: Any,
+    ) -> None:
+        if self.progress is None or self.progress.total != total_it:
+            self.progress = Progress(total_it)
+        runner = self.runner
+        steps = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size
+        self.tot_timesteps += steps
+        iter_time = collect_time + learn_time
+        row: dict[str, Any] = {
+            "iteration": it,
+            "env_steps": self.env_steps_offset + self.tot_timesteps,
+            "time_collect_s": collect_time,
+            "time_learn_s": learn_time,
+            "time_iter_s": iter_time,
+            "steps_per_s": steps / max(iter_time, 1e-9),
+            "learning_rate": learning_rate,
+            "action_std": float(action_std.mean()),
+            "reward_per_step": float(self._reward_sum) / max(self._reward_steps, 1),
+            "episode_reward": sum(self.rewbuffer) / len(self.rewbuffer) if self.rewbuffer else None,
+            "episode_length": sum(self.lenbuffer) / len(self.lenbuffer) if self.lenbuffer else None,
+        }
+        row.update({f"loss/{k}": float(v) for k, v in loss_dict.items()})
+        keys = dict.fromkeys(k for ep in self.ep_extras for k in ep)
+        for key in keys:
+            name = key.lstrip("/") if "/" in key else f"episode/{key}"
+            row[name] = _mean([ep[key] for ep in self.ep_extras if key in ep])
+        curriculum = getattr(runner.env, "curriculum", None)
+        if curriculum is not None:
+            row.update({k: float(v) for k, v in curriculum.metrics().items()})
+        evaluated = runner.evaluator is not None and (it + 1) % runner.eval_interval == 0
+        checkpointed = it % self.cfg["save_interval"] == 0 or it == total_it - 1
+        row["evaluated"] = evaluated
+        row["checkpointed"] = checkpointed
+        if evaluated:
+            start = time.time()
+            result = runner.evaluate(it)
+            row["time_eval_s"] = time.time() - start
+            row.update({f"eval_sr/{k}": float(v) for k, v in result.items()})
+            row["eval_mean_sr"] = sum(result.values()) / max(len(result), 1)
+        self.metrics.append(row)
+        if self.writer is not None:
+            for key, value in row.items():
+                if isinstance(value, (int, float)) and not isinstance(value, bool) and key != "iteration":
+                    self.writer.add_scalar(key, value, it)
+        self.progress.add(iter_time, plain=not (evaluated or checkpointed))
+        self.status.update(
+            state="running",
+            iteration=it,
+            total_iterations=total_it,
+            env_steps=row["env_steps"],
+            mean_iteration_s=self.progress.mean_iteration_s(),
+            updated=time.strftime("%Y-%m-%dT%H:%M:%S"),
+        )
+        write_status(runner.run_dir / "status.json", self.status)
+        if (it - start_it) % runner.print_every == 0 or it == total_it - 1:
+            types = list(getattr(curriculum, "terrain_types", ()))
+            print(progress_line(row, total_it, self.progress.eta(it), types), flush=True)
+        self.ep_extras.clear()
+        self._reward_sum.zero_()
+        self._reward_steps = 0
+
+
+class DeltaRunner(OnPolicyRunner):
+    """``OnPolicyRunner`` writing ``run_dir`` (see module docstring).
+
+    Args:
+        env: the rsl-rl VecEnv (may expose ``curriculum``: a :class:`deltaloco.curriculum.StageCurriculum`).
+        train_cfg: rsl-rl runner config (a private deep copy is made).
+        run_dir: the run directory (exists).
+        device: torch device of the learner.
+        status: initial ``status.json`` content (run name, device, commit...).
+        evaluator: optional :data:`Evaluator`, called every ``eval_interval`` iterations.
+        print_every: progress line every this many iterations.
+    """
+
+    def __init__(
+        self,
+        env: VecEnv,
+        train_cfg: dict,
+        *,
+        run_dir: Path,
+        device: str,
+        status: dict[str, Any],
+        metrics: MetricsTable,
+        evaluator: Evaluator | None = None,
+        eval_interval: int = 50,
+        print_every: int = 1,
+    ) -> None:
+        import copy
+
+        if eval_interval < 1 or print_every < 1:
+            raise ValueError(f"eval_interval and print_every must be >= 1, got {eval_interval}, {print_every}")
+        super().__init__(env, copy.deepcopy(train_cfg), log_dir=str(run_dir), device=device)
+        self.run_dir = Path(run_dir)
+        self.checkpoint_dir = self.run_dir / "checkpoints"
+        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        self.evaluator = evaluator
+        self.eval_interval = int(eval_interval)
+        self.print_every = int(print_every)
+        self.logger = RunLogger(
+            runner=self,
+            metrics=metrics,
+            status=status,
+            log_dir=str(run_dir),
+            cfg=self.cfg,
+            env_cfg=self.env.cfg,
+            num_envs=self.env.num_envs,
+            is_distributed=self.is_distributed,
+            gpu_world_size=self.gpu_world_size,
+            gpu_global_rank=self.gpu_global_rank,
+            device=self.device,
+        )
+
+    def evaluate(self, iteration: int) -> Mapping[str, float]:
+        """Run the evaluator on the deterministic actor; training mode is restored afterwards."""
+        self.alg.eval_mode()
+        try:
+            with torch.inference_mode():
+                return self.evaluator(policy=self.alg.get_policy(), iteration=iteration)  # type: ignore[misc]
+        finally:
+            self.alg.train_mode()
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        """Save ``checkpoints/model_<it>.pt`` (rsl-rl names the file; we pick the folder) with the curriculum."""
+        target = self.checkpoint_dir / Path(path).name
+        infos = dict(infos or {})
+        curriculum = getattr(self.env, "curriculum", None)
+        if curriculum is not None:
+            infos["curriculum"] = curriculum.state_dict()
+        super().save(str(target), infos)
+        status = self.logger.status  # type: ignore[attr-defined]
+        status["last_checkpoint"] = str(target.relative_to(self.run_dir))
+        status["last_checkpoint_iteration"] = self.current_learning_iteration
+        write_status(self.run_dir / "status.json", status)
+
+    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
+        infos = super().load(path, load_cfg, strict, map_location or self.device)
+        curriculum = getattr(self.env, "curriculum", None)
+        if curriculum is not None and infos and "curriculum" in infos:
+            curriculum.load_state_dict(infos["curriculum"])
+        return infos
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int]:
+    """``(path, iteration)`` of the highest ``checkpoints/model_<it>.pt``; FileNotFoundError if none."""
+    found = []
+    for p in (Path(run_dir) / "checkpoints").glob("model_*.pt"):
+        stem = p.stem.removeprefix("model_")
+        if stem.isdigit():
+            found.append((int(stem), p))
+    if not found:
+        raise FileNotFoundError(f"no checkpoints/model_<it>.pt in {run_dir}")
+    it, path = max(found)
+    return path, it

@@ -1,0 +1,75 @@
+"""Run discovery and loading: encoder labels from configs, clear errors, eval-file selection."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from analysis_runs import make_run, metrics_frame
+from omegaconf import OmegaConf
+
+from deltaloco.analysis.runs import ENCODER_LABELS, encoder_label, latest_evals, load_runs
+from deltaloco.config import compose, group_options
+
+
+@pytest.mark.parametrize("option", sorted(ENCODER_LABELS))
+def test_every_encoder_option_gets_its_label(option):
+    assert option in group_options("encoder")
+    # As a run's config.yaml reads back: plain (not struct), resolved.
+    cfg = OmegaConf.create(OmegaConf.to_container(compose([f"encoder={option}"]), resolve=True))
+    assert encoder_label(cfg) == ENCODER_LABELS[option]  # from _target_ + flags
+    named = OmegaConf.merge(cfg, {"encoder": {"name": option}})
+    assert encoder_label(named) == ENCODER_LABELS[option]
+
+
+def test_encoder_label_errors_name_the_choices():
+    with pytest.raises(ValueError, match="valid: ame, delta"):
+        encoder_label(OmegaConf.create({"encoder": {"name": "transformer"}}))
+    cfg = OmegaConf.create(OmegaConf.to_container(compose(["encoder=delta"]), resolve=True))
+    odd = OmegaConf.merge(cfg, {"encoder": {"scout_refinement": False, "adaptive_patch": False}})
+    with pytest.raises(ValueError, match="no encoder rule matches"):
+        encoder_label(odd)
+
+
+def test_missing_or_empty_runs_dir(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist.*config.yaml and metrics.csv"):
+        load_runs(tmp_path / "nope")
+    (tmp_path / "empty" / "not-a-run").mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match="no run directories found"):
+        load_runs(tmp_path / "empty")
+
+
+def test_unfinished_and_unreadable_runs_are_skipped(tmp_path):
+    root = tmp_path / "runs"
+    make_run(root, "done", encoder="mlp", metrics=metrics_frame([0.5]))
+    make_run(root, "busy", encoder="mlp", metrics=metrics_frame([0.5]), state="running")
+    bad = make_run(root, "bad", encoder="mlp", metrics=metrics_frame([0.5]))
+    pd.DataFrame({"iteration": [1]}).to_csv(bad / "metrics.csv", index=False)
+    rs = load_runs(root)
+    assert [r.name for r in rs.runs] == ["done"]
+    reasons = {p.name: why for p, why in rs.skipped}
+    assert "not 'finished'" in reasons["busy"] and "missing columns" in reasons["bad"]
+    assert {r.name for r in load_runs(root, include_unfinished=True).runs} == {"done", "busy"}
+
+
+def test_sr_must_be_fractions(tmp_path):
+    root = tmp_path / "runs"
+    m = metrics_frame([0.5])
+    m["eval_sr/gaps"] *= 100  # percent instead of fraction
+    make_run(root, "pct", encoder="mlp", metrics=m)
+    rs = load_runs(root)
+    assert not rs.runs and "fractions" in rs.skipped[0][1]
+
+
+def test_latest_evals_prefers_last_checkpoint_then_newest_file():
+    ev = pd.DataFrame(
+        {
+            "suite": ["training"] * 4,
+            "item": ["gaps"] * 4,
+            "eval_seed": [0, 0, 0, 0],
+            "episodes": [200] * 4,
+            "success_rate": [0.1, 0.2, 0.3, 0.4],
+            "checkpoint_iteration": [100, 300, 300, 200],
+            "source_file": ["a.csv", "a.csv", "b.csv", "c.csv"],
+        }
+    )
+    assert latest_evals(ev)["success_rate"].tolist() == [0.3]

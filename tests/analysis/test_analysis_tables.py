@@ -1,0 +1,114 @@
+"""Table builders on constructed run dirs: hand-computed cells, "—" for missing runs, N/C."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from analysis_runs import eval_rows, make_run, metrics_frame
+
+from deltaloco.analysis import paper
+from deltaloco.analysis.runs import load_runs
+from deltaloco.analysis.settings import build_settings
+from deltaloco.analysis.tables import build_ablation, build_efficiency, build_fine, build_sim
+
+
+def _no_flops(encoder, map_tag, config):
+    return None
+
+
+def test_sim_cells_hand_computed(runs_root):
+    t = build_sim(load_runs(runs_root))
+    ss = t.cell("DELTA", "stepping_stones")
+    # Per run: episode-weighted over eval seeds (0.99, 0.97) -> 0.98 and (0.96, 0.94) -> 0.95.
+    assert (ss.n, ss.mean) == (2, pytest.approx(96.5))
+    assert ss.std == pytest.approx(1.5 * math.sqrt(2))
+    assert ss.display() == "96.5 ± 2.1 (n=2)"
+    overall = t.cell("DELTA", "overall_avg")  # (7 x 0.9 + 0.98) / 8 and (7 x 0.9 + 0.95) / 8
+    assert overall.mean == pytest.approx(100 * (0.91 + 0.90625) / 2)
+    it = t.cell("DELTA", "iters_to_90")  # seed 0 completes 3 at iteration 200, seed 1 at 250
+    assert (it.mean, it.n) == (225.0, 2) and it.std == pytest.approx(25 * math.sqrt(2))
+    hours = t.cell("DELTA", "hours_to_90")  # 400 s and 1000 s of non-evaluation training time
+    assert hours.mean == pytest.approx((400 + 1000) / 2 / 3600)
+    assert t.cell("DELTA", "overall_avg").paper.mean == paper.SIM["DELTA"]["overall_avg"].mean
+
+
+def test_missing_runs_show_dash_and_footnote(runs_root):
+    t = build_sim(load_runs(runs_root))
+    cell = t.cell("MLP", "gaps")
+    assert math.isnan(cell.mean) and cell.n == 0
+    assert cell.display().startswith("—") and cell.notes
+    assert "no finished run for MLP" in t.footnotes[cell.notes[0] - 1]
+    assert cell.paper_display() == "85.4"  # the paper's value still shown beside it
+    fine = build_fine(load_runs(runs_root))  # no fine-curriculum runs at all
+    assert all(fine.cell(r, c.key).display().startswith("—") for r in fine.rows for c in fine.columns)
+
+
+def test_nc_when_never_converged(runs_root):
+    t = build_sim(load_runs(runs_root))
+    cell = t.cell("AME", "iters_to_90")
+    assert cell.text == "N/C" and cell.display().startswith("N/C (n=1)")
+    assert any("within 300 iterations" in t.footnotes[i - 1] for i in cell.notes)
+    # AME has no evals/: its SR comes from metrics.csv, and the footnote says so.
+    sr = t.cell("AME", "gaps")
+    assert sr.mean == pytest.approx(60.0)
+    assert any("in-training evaluation" in t.footnotes[i - 1] for i in sr.notes)
+
+
+def test_partial_nc_counts_converged_seeds_only(tmp_path):
+    root = tmp_path / "runs"
+    make_run(root, "a", encoder="delta", seed=0, metrics=metrics_frame([0.95, 0.95, 0.95]))
+    make_run(root, "b", encoder="delta", seed=1, metrics=metrics_frame([0.95, 0.5, 0.95]))
+    cell = build_sim(load_runs(root)).cell("DELTA", "iters_to_90")
+    assert (cell.mean, cell.n) == (150.0, 1)
+    assert cell.display() == "150 (n=1) [1/2 N/C]"
+
+
+def test_efficiency_iteration_time_and_relative_speed(runs_root):
+    t = build_efficiency(load_runs(runs_root), flops_fn=_no_flops)
+    it = t.cell("DELTA 26x16", "iter_time_s")  # plain iterations take 2 s and 4 s
+    assert (it.mean, it.n) == (pytest.approx(3.0), 2)
+    assert t.cell("AME 26x16", "relative_speed").mean == pytest.approx(1.0)
+    assert t.cell("DELTA 26x16", "relative_speed").mean == pytest.approx(8.0 / 3.0)
+    assert t.cell("AME 26x16", "flops_m").display().startswith("—")
+    assert t.cell("DELTA 41x25", "relative_speed").display().startswith("—")
+
+
+def test_efficiency_flops_from_flops_module(runs_root):
+    pytest.importorskip("deltaloco.flops")
+    t = build_efficiency(load_runs(runs_root))
+    # The same encoder at both map sizes: DELTA's cost does not depend on the map (paper's claim,
+    # counted by deltaloco.flops on the real modules).
+    a, b = t.cell("DELTA 26x16", "flops_m").mean, t.cell("DELTA 41x25", "flops_m").mean
+    assert math.isfinite(a) and a == pytest.approx(b)
+    assert t.cell("AME 41x25", "flops_m").mean > t.cell("AME 26x16", "flops_m").mean
+
+
+def test_ablation_pools_episode_stats(tmp_path):
+    root = tmp_path / "runs"
+    attn = eval_rows(
+        "attention",
+        "stepping_stones",
+        [1.0, 1.0],
+        episodes=3,
+        gt_steppable_ratio_mean=0.5,
+        gt_steppable_ratio_std=0.0,
+        ft_attention_ratio_mean=2.0,
+        ft_attention_ratio_std=0.0,
+    )
+    attn[1].update(gt_steppable_ratio_mean=0.7)
+    make_run(root, "s0", encoder="delta_no_scout", seed=0, metrics=metrics_frame([0.5]), evals=attn)
+    t = build_ablation(load_runs(root))
+    gt = t.cell("w/o Scout", "gt_steppable")
+    # Episodes: three at 50 % and three at 70 % -> mean 60, sample std sqrt(6 * 10^2 / 5).
+    assert gt.mean == pytest.approx(60.0) and gt.std == pytest.approx(math.sqrt(120.0))
+    assert gt.display() == "60.0 ± 11.0 (n=1, 6 ep.)"
+    assert t.cell("DELTA", "gt_steppable").display().startswith("—")
+
+
+def test_settings_read_from_run_configs(runs_root):
+    t = build_settings(load_runs(runs_root), compose_fallback=False)
+    assert t.cell("L / D", "value").text == "3 / 64"  # from conf/encoder/delta.yaml via the runs
+    assert t.cell("Map extent (m)", "value").text == "2.0×1.2"
+    # No 41x25 DELTA run and no fallback: the high-res shape is unknown, so the row is "—".
+    assert t.cell("(H×W×C) std / high", "value").text == "—"

@@ -1,0 +1,78 @@
+"""The VecEnv on the CPU with a tiny terrain (2 envs, stages 1 and 10, 5 cm cells)."""
+
+import pytest
+import torch
+
+from deltaloco.config import compose
+from deltaloco.envs import NonFiniteObservationError, make_env
+
+EPISODE_STEPS = 20
+
+
+@pytest.fixture(scope="module")
+def env():
+    cfg = compose(
+        [
+            "terrain.grid.stages=[1,10]",
+            "terrain.grid.tile_length=3.0",
+            "terrain.grid.tile_width=2.0",
+            "terrain.grid.border=0.5",
+            "terrain.resolution=0.05",
+            f"env.episode_length_s={EPISODE_STEPS * 0.01}",
+        ]
+    )
+    torch.manual_seed(0)
+    return make_env(cfg, "cpu", num_envs=2)
+
+
+def test_observation_sizes_and_groups(env):
+    obs = env.get_observations()
+    assert set(obs.keys()) == {"policy", "critic"}
+    assert obs["policy"].shape == (2, 48 + 26 * 16 * 3) == obs["critic"].shape
+    assert not torch.equal(obs["policy"], obs["critic"])  # actor noise on, critic clean
+
+
+def test_random_actions_time_out_and_reset(env):
+    saw_timeout = False
+    for k in range(EPISODE_STEPS + 5):
+        obs, rew, done, extras = env.step(torch.randn(2, 12))
+        assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
+        assert rew.shape == (2,) and done.dtype == torch.bool
+        assert all(key.startswith(("Reward/", "Termination/")) for key in extras["log"])
+        if k + 1 == EPISODE_STEPS:
+            # nobody failed in 0.2 s of small random actions: every episode times out together
+            assert done.all() and torch.equal(extras["time_outs"], done)
+            saw_timeout = True
+            # reset restores the spawn state of each env's tile
+            t = env.tile_index
+            assert torch.allclose(env.base_pos_w[:, :2], env.tile_spawn_xy[t], atol=1e-4)
+            assert torch.allclose(env.joint_pos, env.q_nom.expand(2, 12), atol=1e-5)
+            assert torch.equal(env.episode_length_buf, torch.zeros(2, dtype=torch.long))
+            assert torch.equal(env.actions, torch.zeros(2, 12))
+    assert saw_timeout
+
+
+def test_failure_is_not_a_time_out(env):
+    # Drop env 0 upside down onto the ground: base contact -> failure, never bootstrapped.
+    snap = env.sim.snapshot()
+    snap["root_pos"][0, 2] = env.terrain.height(snap["root_pos"][:1, :2])[0] + 0.15
+    snap["root_quat"][0] = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    env.sim.reset(torch.tensor([True, False]), **snap)
+    failed = False
+    for _ in range(10):
+        _, rew, done, extras = env.step(torch.zeros(2, 12))
+        if bool(done[0]):
+            failed = True
+            assert not bool(extras["time_outs"][0]) and float(rew[0]) < -40.0
+            break
+    assert failed
+
+
+def test_nan_observation_raises_named_error(env):
+    env.sim.joint_vel[1, 3] = float("nan")
+    env._refresh_state()
+    env._obs = env._compute_observations()
+    with pytest.raises(NonFiniteObservationError, match="env 1, term 'joint_vel'"):
+        from deltaloco.envs import check_finite
+
+        check_finite(env._obs, env.num_cells)

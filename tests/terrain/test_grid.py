@@ -1,0 +1,142 @@
+"""The training grid: layout, metadata, seeding, border, config selection errors."""
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from deltaloco.config import compose
+from deltaloco.terrain import EVAL_ONLY_ELEMENTS, TileSpec, build_training_grid, load_generators, tile_rng
+
+
+@pytest.fixture(scope="module")
+def grid(small_grid_cfg):
+    return build_training_grid(small_grid_cfg, seed=0)
+
+
+def test_layout_and_metadata(grid, small_grid_cfg):
+    names = [n for n, c in small_grid_cfg.grid.columns.items() if c > 0]
+    assert grid.type_names == tuple(names)
+    T = len(names) * 2
+    assert len(grid.tiles) == T
+    for key in ("origin_xy", "size_xy", "spawn_xy"):
+        assert getattr(grid.tiles, key).shape == (T, 2)
+    for key in ("type_index", "stage", "spawn_yaw", "spawn_z"):
+        assert getattr(grid.tiles, key).shape == (T,)
+    assert set(grid.tiles.stage.tolist()) == {1, 10}
+    ny, nx = grid.heights.shape
+    b = int(round(small_grid_cfg.grid.border / grid.resolution))
+    assert (ny, nx) == (2 * 50 + 2 * b, len(names) * 250 + 2 * b)
+    assert grid.heights.dtype == np.float32 and grid.steppable.dtype == bool
+    assert grid.origin == pytest.approx((-small_grid_cfg.grid.border,) * 2)
+    np.testing.assert_array_equal(grid.tiles.spawn_yaw, 0.0)
+    np.testing.assert_array_equal(grid.tiles.spawn_z, 0.0)  # every tile spawns on its flat pad at level 0
+
+
+def test_tiles_sit_where_their_metadata_says(grid, small_grid_cfg):
+    cfg = small_grid_cfg
+    spec = TileSpec(
+        length=cfg.grid.tile_length,
+        width=cfg.grid.tile_width,
+        resolution=cfg.resolution,
+        pad_length=cfg.grid.pad_length,
+        pit_depth=cfg.pit_depth,
+    )
+    gens = load_generators(cfg.generators)
+    for name in ("stairs", "gaps"):
+        t = grid.tile_index(name, 10)
+        assert grid.type_names[grid.tiles.type_index[t]] == name and grid.tiles.stage[t] == 10
+        tile = gens[name](10, tile_rng(0, name, 10, 0), spec=spec)
+        j0, i0 = np.rint((grid.tiles.origin_xy[t] - np.array(grid.origin)) / grid.resolution).astype(int)
+        ny, nx = tile.heights.shape
+        np.testing.assert_array_equal(grid.heights[i0 : i0 + ny, j0 : j0 + nx], tile.heights)
+        np.testing.assert_array_equal(grid.steppable[i0 : i0 + ny, j0 : j0 + nx], tile.steppable)
+        lo, hi = grid.tiles.origin_xy[t], grid.tiles.origin_xy[t] + grid.tiles.size_xy[t]
+        assert np.all(grid.tiles.spawn_xy[t] > lo) and np.all(grid.tiles.spawn_xy[t] < hi)
+        assert grid.tiles.size_xy[t, 0] - (grid.tiles.spawn_xy[t, 0] - lo[0]) >= 4.0  # 4 s at 1 m/s fit
+
+
+def test_lookup_table_matches_tile_index(grid):
+    for t in range(len(grid.tiles)):
+        assert grid.tile_lookup[grid.tiles.type_index[t], grid.tiles.stage[t], grid.tiles.column[t]] == t
+    assert (grid.tile_lookup >= 0).sum() == len(grid.tiles)
+    torch_tiles = grid.tiles.as_torch()
+    assert torch_tiles["origin_xy"].shape == (len(grid.tiles), 2)
+
+
+def test_border_is_flat_steppable_ground(grid, small_grid_cfg):
+    b = int(round(small_grid_cfg.grid.border / grid.resolution))
+    for edge in (grid.heights[:b], grid.heights[-b:], grid.heights[:, :b], grid.heights[:, -b:]):
+        assert np.all(edge == 0)
+    assert grid.steppable[:b].all() and grid.steppable[:, -b:].all()
+
+
+def test_same_seed_identical_other_seed_different(small_grid_cfg, grid):
+    again = build_training_grid(small_grid_cfg, seed=0)
+    assert np.array_equal(grid.heights, again.heights) and np.array_equal(grid.steppable, again.steppable)
+    other = build_training_grid(small_grid_cfg, seed=1)
+    assert not np.array_equal(grid.heights, other.heights)
+    assert not grid.heights.flags.writeable
+
+
+def test_training_grid_never_contains_eval_only_elements(grid):
+    assert grid.elements().isdisjoint(EVAL_ONLY_ELEMENTS)
+    assert not any(s.eval_only for s in grid.segments)
+    assert {
+        "stairs",
+        "gaps",
+        "stepping_stones",
+        "grid_stones",
+        "hills",
+        "rough",
+        "slope",
+        "steps",
+    } <= grid.elements()
+
+
+def test_eval_only_generator_refused_in_grid(small_grid_cfg):
+    cfg = OmegaConf.to_container(small_grid_cfg, resolve=True)
+    cfg["generators"]["holes"] = cfg["eval_generators"]["terraced_holes"]
+    cfg["grid"]["columns"]["holes"] = 1
+    with pytest.raises(ValueError, match="evaluation-only"):
+        build_training_grid(cfg, seed=0)
+    cfg = OmegaConf.to_container(small_grid_cfg, resolve=True)
+    cfg["grid"]["columns"]["terraced_holes"] = 1  # an eval generator is not a training type
+    with pytest.raises(ValueError, match="grid_stones"):
+        build_training_grid(cfg, seed=0)
+
+
+def test_fine_variant_swaps_the_stones(small_grid_overrides):
+    fine = compose(["terrain=fine", *small_grid_overrides]).terrain
+    grid = build_training_grid(fine, seed=0)
+    assert "fine_stepping_stones" in grid.type_names and "stepping_stones" not in grid.type_names
+    assert len(grid.type_names) == 8
+    assert fine.name == "fine"
+
+
+def test_selection_errors_name_the_valid_types(grid, small_grid_cfg):
+    with pytest.raises(ValueError) as err:
+        grid.tile_index("lava", 3)
+    for name in grid.type_names:
+        assert name in str(err.value)
+    with pytest.raises(ValueError, match=r"valid \(stage, column\)"):
+        grid.tile_index("stairs", 5)  # the small grid has stages 1 and 10 only
+    cfg = OmegaConf.to_container(small_grid_cfg, resolve=True)
+    cfg["grid"]["columns"]["lava"] = 1
+    with pytest.raises(ValueError) as err:
+        build_training_grid(cfg, seed=0)
+    for name in ("hills", "slope", "stairs", "steps", "rough", "gaps", "stepping_stones", "grid_stones"):
+        assert name in str(err.value)
+
+
+def test_bad_generator_parameters_are_named():
+    cfg = compose().terrain
+    bad = OmegaConf.to_container(cfg.generators, resolve=True)
+    bad["stairs"]["riser"] = 0.1
+    with pytest.raises(ValueError, match=r"unknown parameter.*riser.*accepts.*step_height"):
+        load_generators(bad)
+    bad = OmegaConf.to_container(cfg.generators, resolve=True)
+    del bad["gaps"]["gap_width"]
+    with pytest.raises(ValueError, match=r"missing parameter.*gap_width"):
+        load_generators(bad)
+    with pytest.raises(ValueError, match="_target_"):
+        load_generators({"hills": {"amplitude": 0.1}})
