@@ -14,7 +14,6 @@ import argparse
 import datetime
 import gc
 import json
-import subprocess
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,30 +22,10 @@ import torch
 
 from deltaloco.config import group_options, resolve_device
 from deltaloco.flops import MapSpec, build_encoder, example_inputs, parse_map
+from deltaloco.provenance import device_name, git_commit
 
 DEFAULT_MAPS = ("26x16", "41x25", "81x49", "161x97")
 BASELINE = "ame"
-
-
-def git_commit() -> str:
-    """``git rev-parse HEAD`` of the checkout this package lives in, or ``"unknown"``."""
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def device_name(device: torch.device) -> str:
-    if device.type == "cuda":
-        return torch.cuda.get_device_name(device)
-    return f"{device.type} ({torch.get_num_threads()} threads)"
 
 
 def _sync(device: torch.device) -> None:

@@ -10,29 +10,13 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import platform
-import subprocess
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import torch
 
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10
-        )
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-def _card(device: str) -> str:
-    if device.startswith("cuda"):
-        return torch.cuda.get_device_name(torch.device(device))
-    return platform.processor() or platform.machine()
+from deltaloco.provenance import device_name, git_commit
 
 
 def _sync(device: str) -> None:
@@ -63,7 +47,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         except ValueError:
             raise SystemExit(f"--map takes HxW sizes like 26x16 or 41x25, got {m!r}") from None
         maps.append((h, w))
-    rows, commit = [], _commit()
+    rows, commit = [], git_commit()
     for h, w in maps:
         for n in args.num_envs:
             cfg = compose(
@@ -106,7 +90,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     lines = [
         "# Environment throughput",
         "",
-        f"Card: {_card(device)} ({device}); commit {commit}; {date}.",
+        f"Card: {device_name(device)} ({device}); commit {commit}; {date}.",
         f"Random actions in [-1, 1], resets included, {args.steps} timed policy steps (4 substeps each) "
         f"after {args.warmup} warm-up steps; cuda_graph={args.cuda_graph}.",
         "",
