@@ -9,6 +9,7 @@ defaults:
   - logger: none
   - env: default
   - reward: default
+  - robot: raibo_like
   - _self_
 
 seed: 0

@@ -8,7 +8,7 @@ defaults:
 train:
   max_iterations: 2
   runs_dir: runs/smoke
-  eval_interval: 2           # one evaluation, after the last iteration
+  evaluator: null            # a stage-10 evaluation is a full 4 s episode: too long for a smoke run
   runner:
     num_steps_per_env: 8
     save_interval: 1

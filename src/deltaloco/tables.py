@@ -58,7 +58,7 @@ def _runs_json(runset: RunSet) -> list[dict]:
             "curriculum": r.curriculum,
             "seed": r.seed,
             "state": r.state,
-            "last_iteration": r.last_iteration,
+            "iterations_trained": None if r.last_iteration is None else r.last_iteration + 1,
             "commit": r.commit,
             "device": r.device,
         }
@@ -84,11 +84,11 @@ def index_readme(runset: RunSet, tables, written: dict[str, list[Path]], figures
         files = ", ".join(f"[{p.name}]({p.name})" for p in written.get(t.key, []))
         lines.append(f"- {t.title} (`{t.key}`): {files}")
     lines += ["", "## Runs used", ""]
-    lines.append("| run | encoder | map | curriculum | seed | state | last iteration | commit | device |")
+    lines.append("| run | encoder | map | curriculum | seed | state | iterations trained | commit | device |")
     lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in _runs_json(runset):
         cells = [r["name"], r["encoder"], r["map"], r["curriculum"], r["seed"], r["state"]]
-        cells += [r["last_iteration"], r["commit"] or "—", r["device"] or "—"]
+        cells += [r["iterations_trained"], r["commit"] or "—", r["device"] or "—"]
         lines.append("| " + " | ".join(render.md_escape(str(c)) for c in cells) + " |")
     if runset.skipped:
         lines += ["", "## Runs skipped", "", "| path | reason |", "| --- | --- |"]

@@ -20,7 +20,6 @@ from typing import Any
 
 import hydra
 import hydra.utils
-import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
@@ -55,7 +54,11 @@ def rsl_rl_config(cfg: DictConfig) -> dict[str, Any]:
 def _commit() -> str | None:
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=10
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
         )
     except (OSError, subprocess.SubprocessError):
         return None
@@ -70,7 +73,6 @@ def _device_name(device: str) -> str:
 
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
-    np.random.seed(seed)
     torch.manual_seed(seed)
 
 
@@ -79,7 +81,9 @@ def build_env(cfg: DictConfig, device: str):  # noqa: ANN201 - an rsl-rl VecEnv
     from deltaloco import envs
 
     if not hasattr(envs, "make_env"):
-        raise RuntimeError("deltaloco.envs has no make_env(cfg, device); the environment package is incomplete")
+        raise RuntimeError(
+            "deltaloco.envs has no make_env(cfg, device); the environment package is incomplete"
+        )
     return envs.make_env(cfg, device)
 
 
@@ -104,7 +108,9 @@ def train(
             raise FileNotFoundError(f"resume={resume}: not a run directory (no config.yaml)")
         status = read_status(run_dir / "status.json")
         if status.get("state") == "finished":
-            raise ValueError(f"resume={resume}: the run is finished and is never overwritten; start a new run")
+            raise ValueError(
+                f"resume={resume}: the run is finished and is never overwritten; start a new run"
+            )
         cfg = OmegaConf.load(run_dir / "config.yaml")  # type: ignore[assignment]
         checkpoint, ckpt_it = latest_checkpoint(run_dir)
         metrics = MetricsTable(run_dir / "metrics.csv", keep_upto=ckpt_it)
@@ -144,7 +150,10 @@ def train(
         steps = [r.get("env_steps") for r in metrics.rows if r.get("env_steps")]
         runner.logger.env_steps_offset = int(float(steps[-1])) if steps else 0  # type: ignore[attr-defined]
     remaining = int(cfg.train.max_iterations) - runner.current_learning_iteration
-    print(f"[deltaloco.train] run {run_dir} on {device}: {remaining} iterations, {env.num_envs} envs", flush=True)
+    print(
+        f"[deltaloco.train] run {run_dir} on {device}: {remaining} iterations, {env.num_envs} envs",
+        flush=True,
+    )
     if remaining > 0:
         runner.learn(remaining, init_at_random_ep_len=bool(cfg.train.init_at_random_ep_len))
     status.update(state="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))

@@ -35,11 +35,12 @@ def metrics_frame(
     plain_time: float = 2.0,
     terrains: Sequence[str] = paper.TRAINING_TERRAINS,
 ) -> pd.DataFrame:
-    """Iterations 1..interval*len(eval_sr); every ``interval``-th evaluates with the given mean SR on
-    every terrain, every 2*interval-th also checkpoints. Plain iterations take ``plain_time`` [s]."""
+    """0-based iterations 0..interval*len(eval_sr)-1 as deltaloco.train logs them: iteration ``it``
+    evaluates when ``(it + 1) % interval == 0`` (the given SR on every terrain) and checkpoints when
+    ``it % (2 * interval) == 0``. Plain iterations take ``plain_time`` [s]."""
     n = interval * len(eval_sr)
-    it = pd.RangeIndex(1, n + 1)
-    evaluated = (it % interval == 0).astype(int)
+    it = pd.RangeIndex(0, n)
+    evaluated = ((it + 1) % interval == 0).astype(int)
     checkpointed = (it % (2 * interval) == 0).astype(int)
     time_iter = [plain_time if not e else plain_time + 30.0 for e in evaluated]
     df = pd.DataFrame(

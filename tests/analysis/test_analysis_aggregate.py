@@ -65,6 +65,15 @@ def test_run_iterations_uses_mean_over_terrains():
     assert agg.run_iterations_to_threshold(m) is None
 
 
+def test_evaluation_without_finite_sr_breaks_the_streak():
+    m = metrics_frame([0.95, 0.95, 0.95, 0.95, 0.95])
+    second_eval = m.index[m["evaluated"] == 1][1]
+    m.loc[second_eval, [c for c in m.columns if c.startswith("eval_sr/")]] = float("nan")
+    curve = agg.eval_curve(m)
+    assert curve["iteration"].tolist() == [50, 100, 150, 200, 250]  # iterations trained
+    assert agg.run_iterations_to_threshold(m) == 250  # evals 3-5, not 1, 3, 4
+
+
 def test_mean_iteration_time_excludes_eval_and_checkpoint_rows():
     m = pd.DataFrame(
         {
@@ -79,7 +88,8 @@ def test_mean_iteration_time_excludes_eval_and_checkpoint_rows():
 
 def test_training_time_until_excludes_evaluation():
     m = metrics_frame([0.5, 0.95], interval=50, plain_time=2.0)
-    # 98 plain iterations x 2 s + 2 evaluating ones counted by their collect + learn (2 s each).
+    # 100 iterations trained: 97 plain x 2 s + 2 evaluating and 1 checkpointing one counted by their
+    # collect + learn (2 s each), not their 32 s wall time.
     assert agg.training_time_until(m, 100) == pytest.approx(200.0)
     assert agg.training_time_until(m, 50) == pytest.approx(100.0)
 

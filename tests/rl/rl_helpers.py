@@ -16,10 +16,23 @@ def observations(n: int) -> TensorDict:
 
 
 def model(obs, obs_set, output_dim, hidden, encoder=ENCODER, **kw):
-    dist = {"class_name": "rsl_rl.modules:GaussianDistribution", "init_std": 1.0} if obs_set == "actor" else None
+    dist = (
+        {"class_name": "rsl_rl.modules:GaussianDistribution", "init_std": 1.0} if obs_set == "actor" else None
+    )
     return TerrainModel(
-        obs, GROUPS, obs_set, output_dim, hidden, obs_normalization=True, distribution_cfg=dist,
-        encoder_cfg=encoder, map_rows=ROWS, map_cols=COLS, map_length_x=2.0, map_length_y=1.2, **kw,
+        obs,
+        GROUPS,
+        obs_set,
+        output_dim,
+        hidden,
+        obs_normalization=True,
+        distribution_cfg=dist,
+        encoder_cfg=encoder,
+        map_rows=ROWS,
+        map_cols=COLS,
+        map_length_x=2.0,
+        map_length_y=1.2,
+        **kw,
     )
 
 
@@ -29,8 +42,14 @@ def algorithm(num_envs=8, steps=6, smoothness_coef=0.0, share_encoder=True, **kw
     critic = model(obs, "critic", 1, [32, 16, 8])
     storage = RolloutStorage("rl", num_envs, steps, obs, [12], "cpu")
     return SmoothPPO(
-        actor, critic, storage, smoothness_coef=smoothness_coef, share_encoder=share_encoder,
-        num_learning_epochs=2, num_mini_batches=2, **kw,
+        actor,
+        critic,
+        storage,
+        smoothness_coef=smoothness_coef,
+        share_encoder=share_encoder,
+        num_learning_epochs=2,
+        num_mini_batches=2,
+        **kw,
     )
 
 

@@ -1,6 +1,5 @@
 import pytest
 import torch
-
 from rl_helpers import WIDTH, algorithm, fill, model, observations
 
 
@@ -78,8 +77,13 @@ def test_jit_and_onnx_export_match_the_model(seeded, tmp_path):
     onnx_model = actor.as_onnx()
     path = tmp_path / "policy.onnx"
     torch.onnx.export(
-        onnx_model, onnx_model.get_dummy_inputs(), str(path), input_names=onnx_model.input_names,
-        output_names=onnx_model.output_names, opset_version=18, dynamo=False,
+        onnx_model,
+        onnx_model.get_dummy_inputs(),
+        str(path),
+        input_names=onnx_model.input_names,
+        output_names=onnx_model.output_names,
+        opset_version=18,
+        dynamo=False,
     )
     sess = onnxruntime.InferenceSession(str(path))
     out = sess.run(None, {"obs": obs["policy"][:1].numpy()})[0]
@@ -101,10 +105,17 @@ def test_paper_encoders_plug_in(name, seeded):
 
     obs = TensorDict({"policy": torch.randn(2, 48 + h * w * 3)}, batch_size=[2])
     m = TerrainModel(
-        obs, {"actor": ["policy"]}, "actor", 12, [256, 128], encoder_cfg=enc,
-        map_rows=h, map_cols=w, map_length_x=cfg.map.length_x, map_length_y=cfg.map.length_y,
+        obs,
+        {"actor": ["policy"]},
+        "actor",
+        12,
+        [256, 128],
+        encoder_cfg=enc,
+        map_rows=h,
+        map_cols=w,
+        map_length_x=cfg.map.length_x,
+        map_length_y=cfg.map.length_y,
     )
     assert m(obs).shape == (2, 12)
     assert m.mlp[0].in_features == 48 + 64
     assert torch.allclose(torch.jit.script(m.as_jit())(obs["policy"]), m(obs), atol=1e-5)
-

@@ -1,5 +1,7 @@
 """Aggregation rules of the paper's evaluation protocol (pure functions on pandas/numpy).
 
+- Iterations are counted as iterations trained: metrics.csv logs rsl-rl's 0-based iteration index,
+  so the evaluation logged at ``iteration = 49`` happened after 50 iterations (:func:`trained`).
 - Seed statistics: mean and *sample* standard deviation (``ddof=1``) over training seeds.
 - Iterations to 90% SR: the first evaluation iteration at which a run of ``window`` consecutive
   evaluations, each with mean stage-10 SR (mean over the training terrains) >= ``threshold``, is
@@ -19,6 +21,11 @@ import numpy as np
 import pandas as pd
 
 from deltaloco.analysis.runs import EVAL_SR_PREFIX
+
+
+def trained(logged_iteration):
+    """Iterations trained after the logged 0-based ``iteration`` index (scalar or array)."""
+    return logged_iteration + 1
 
 
 @dataclass(frozen=True)
@@ -61,9 +68,10 @@ def pooled_stats(means: Sequence[float], stds: Sequence[float], counts: Sequence
 
 
 def eval_curve(metrics: pd.DataFrame, terrains: Sequence[str] | None = None) -> pd.DataFrame:
-    """Evaluation rows of a metrics table: columns ``iteration`` and ``mean_sr`` (fraction), the mean
-    over the ``eval_sr/<terrain>`` columns (all of them, or ``terrains``). Rows with any terrain
-    missing are dropped, so every point averages the same terrains."""
+    """Evaluation rows of a metrics table: ``iteration`` (iterations trained) and ``mean_sr``
+    (fraction), the mean over the finite ``eval_sr/<terrain>`` values (all such columns, or
+    ``terrains``). Every evaluation row is kept, so "consecutive" means consecutive evaluations; one
+    with no finite value has ``mean_sr`` NaN, which fails any threshold."""
     if terrains is None:
         cols = [c for c in metrics.columns if c.startswith(EVAL_SR_PREFIX)]
     else:
@@ -71,12 +79,15 @@ def eval_curve(metrics: pd.DataFrame, terrains: Sequence[str] | None = None) -> 
         missing = [c for c in cols if c not in metrics.columns]
         if missing:
             raise ValueError(f"metrics lack columns {missing}")
-    if not cols:
+    ev = metrics.loc[metrics["evaluated"].astype(bool)]
+    if not cols or ev.empty:
         return pd.DataFrame({"iteration": pd.Series(dtype=int), "mean_sr": pd.Series(dtype=float)})
-    ev = metrics.loc[metrics["evaluated"].astype(bool), ["iteration", *cols]].dropna()
-    return pd.DataFrame(
-        {"iteration": ev["iteration"].to_numpy(), "mean_sr": ev[cols].to_numpy(dtype=float).mean(axis=1)}
-    )
+    vals = ev[cols].to_numpy(dtype=float)
+    finite = np.isfinite(vals)
+    count = finite.sum(axis=1)
+    total = np.where(finite, vals, 0.0).sum(axis=1)
+    mean = np.divide(total, count, out=np.full(len(ev), np.nan), where=count > 0)
+    return pd.DataFrame({"iteration": trained(ev["iteration"].to_numpy()), "mean_sr": mean})
 
 
 def iterations_to_threshold(
@@ -122,10 +133,10 @@ def mean_iteration_time(metrics: pd.DataFrame) -> float:
 
 
 def training_time_until(metrics: pd.DataFrame, iteration: int) -> float:
-    """Training time [s] up to and including ``iteration``, excluding evaluation and checkpointing:
+    """Training time [s] of the first ``iteration`` iterations trained, excluding evaluation and checkpointing:
     the plain iterations' ``time_iter_s`` plus, for evaluating/checkpointing iterations,
     ``time_collect_s + time_learn_s`` when logged (their PPO work, without the evaluation)."""
-    upto = metrics[metrics["iteration"] <= iteration]
+    upto = metrics[trained(metrics["iteration"]) <= iteration]
     plain = _plain_iterations(upto)
     total = float(upto.loc[plain, "time_iter_s"].sum())
     if {"time_collect_s", "time_learn_s"} <= set(upto.columns):

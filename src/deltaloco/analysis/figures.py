@@ -60,13 +60,15 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
             st = curve_stats(by_enc[enc])
             if st.empty:
                 continue
-            (line,) = ax.plot(st["iteration"], st["mean"], label=f"{enc} (n={len(by_enc[enc])})")
+            # A fixed colour per encoder, so the same encoder looks the same in every figure.
+            color = f"C{_order_key(enc)[0] % 10}"
+            ax.plot(st["iteration"], st["mean"], color=color, label=f"{enc} (n={len(by_enc[enc])})")
             band = st.dropna(subset=["std"])
             ax.fill_between(
                 band["iteration"],
-                band["mean"] - band["std"],
-                band["mean"] + band["std"],
-                color=line.get_color(),
+                (band["mean"] - band["std"]).clip(lower=0.0),
+                (band["mean"] + band["std"]).clip(upper=100.0),
+                color=color,
                 alpha=0.2,
                 linewidth=0,
             )

@@ -20,7 +20,7 @@ CONTINUOUS_TERRAINS: tuple[str, ...] = ("hills", "slope", "stairs", "steps", "ro
 DISCRETE_TERRAINS: tuple[str, ...] = ("gaps", "stepping_stones", "grid_stones")
 TRAINING_TERRAINS: tuple[str, ...] = CONTINUOUS_TERRAINS + DISCRETE_TERRAINS
 # The fine-grained stepping-stone variant (half the stone radius), suite ``fine``.
-FINE_STEPPING_STONES = "stepping_stones_fine"
+FINE_STEPPING_STONES = "fine_stepping_stones"
 # The four unseen mixed evaluation courses, suite ``courses``.
 COURSES: tuple[str, ...] = ("course_1", "course_2", "course_3", "course_4")
 

@@ -24,7 +24,8 @@ HIGH_MAP = "41x25"
 
 def find_leaf(cfg: dict | None, names: Sequence[str], section: str | None = None):
     """First value whose key is one of ``names`` (in that order of preference), searching the
-    subtree ``section`` (a top-level key) or the whole config depth-first; None if absent.
+    subtree ``section`` (a top-level key) or the whole config depth-first; a name with dots is a path
+    from the root. None if absent.
     ``cfg`` is a plain container (``OmegaConf.to_container(resolve=True)``, done once per config)."""
     if cfg is None:
         return None
@@ -43,6 +44,13 @@ def find_leaf(cfg: dict | None, names: Sequence[str], section: str | None = None
         return None
 
     for name in names:
+        if "." in name:  # a dotted path from the root
+            node = cfg
+            for part in name.split("."):
+                node = node.get(part) if isinstance(node, dict) else None
+            if node is not None and not isinstance(node, dict):
+                return node
+            continue
         found = search(root, name)
         if found is not None:
             return found
@@ -63,6 +71,14 @@ def _fmt(v) -> str | None:
 
 def _join(parts: Sequence[str | None], sep: str = " / ") -> str | None:
     return None if any(p is None for p in parts) else sep.join(parts)  # type: ignore[arg-type]
+
+
+def _pair(a: str | None, b: str | None) -> str | None:
+    return None if a is None or b is None else f"({a}, {b})"
+
+
+def _decimal(v) -> str | None:
+    return None if v is None else f"{float(v):.1f}"
 
 
 def _square(v) -> str | None:
@@ -153,25 +169,22 @@ SETTINGS_SPEC: dict[str, Callable[[DictConfig | None, DictConfig | None], str | 
     ),
     "Actor / critic MLP hidden": lambda s, h: _join(
         [
-            _fmt(find_leaf(s, ("actor_hidden_dims", "actor_hidden"))),
-            _fmt(find_leaf(s, ("critic_hidden_dims", "critic_hidden"))),
+            _fmt(find_leaf(s, ("train.runner.actor.hidden_dims", "actor_hidden_dims", "actor_hidden"))),
+            _fmt(find_leaf(s, ("train.runner.critic.hidden_dims", "critic_hidden_dims", "critic_hidden"))),
         ]
     ),
     "α_a / (K_p, K_d) / τ_max (N·m)": lambda s, h: _join(
         [
             _fmt(find_leaf(s, ("action_scale",))),
-            _join(
-                [
-                    _fmt(find_leaf(s, ("kp", "stiffness", "p_gain"))),
-                    _fmt(find_leaf(s, ("kd", "damping", "d_gain"))),
-                ],
-                ", ",
+            _pair(
+                _fmt(find_leaf(s, ("kp", "stiffness", "p_gain"))),
+                _fmt(find_leaf(s, ("kd", "damping", "d_gain"))),
             ),
             _fmt(find_leaf(s, ("torque_limit", "tau_max", "effort_limit"))),
         ]
     ),
     "Parallel envs (text)": lambda s, h: _num_envs(s),
-    "Episode length (s) (text)": lambda s, h: _fmt(
+    "Episode length (s) (text)": lambda s, h: _decimal(
         find_leaf(s, ("episode_length_s", "max_episode_length_s"))
     ),
     "Simulation / control rate (Hz) (text)": lambda s, h: _join(

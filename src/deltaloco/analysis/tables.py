@@ -55,7 +55,7 @@ def eval_value(run: Run, suites: Sequence[str], item: str, column: str = "succes
             last = ev.iloc[-1]
             return float(last[col]), (
                 "from the last in-training evaluation in metrics.csv (not a deltaloco.evaluate "
-                f"run), e.g. {run.name} at iteration {int(last['iteration'])}"
+                f"run), e.g. {run.name} after {int(agg.trained(last['iteration']))} iterations"
             )
     return None, None
 
@@ -101,12 +101,12 @@ def seed_cell(
     vals, notes = [], set()
     for run in runs:
         v, n = per_run(run)
-        if v is not None:
+        if v is not None and np.isfinite(v):
             vals.append(v * scale)
         if n:
             notes.add(n)
     if not vals:
-        cell.notes.append(table.note(f"{what}: runs found but none has this evaluation"))
+        cell.notes.append(table.note(f"{what}: runs found but none has the data for this cell"))
         return cell
     st = agg.seed_stats(vals)
     cell.mean, cell.std, cell.n = st.mean, st.std, st.n
@@ -185,7 +185,7 @@ def iterations_cells(table: Table, runs: Sequence[Run], *, what: str) -> tuple[C
             iters.append(it)
             hours.append(agg.training_time_until(run.metrics, it) / 3600.0)
     n_nc = len(runs) - len(iters)
-    max_it = max(r.last_iteration or 0 for r in runs)
+    max_it = max(agg.trained(r.last_iteration) for r in runs if r.last_iteration is not None)
     if not iters:
         it_cell.text = h_cell.text = "N/C"
         it_cell.extra = h_cell.extra = f" (n={len(runs)})"
@@ -291,7 +291,9 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
             if it.n and base.n:
                 rc.mean, rc.n = base.mean / it.mean, it.n
             else:
-                rc.notes.append(t.note(f"relative speed needs runs of both AME {STD_MAP} and {what}"))
+                rc.notes.append(
+                    t.note(f"relative speed needs timed runs of AME {STD_MAP} (the reference) and {what}")
+                )
             t.cells[(row, "relative_speed")] = rc
     t.note(
         "Mean iteration time excludes iterations that evaluated or checkpointed; relative speed is "

@@ -53,9 +53,13 @@ class AdaptiveTerrainSampler:
         if not temperature > 0.0:
             raise ValueError(f"temperature must be > 0, got {temperature!r}")
         if not 0.0 <= min_prob <= 1.0 / num_types:
-            raise ValueError(f"min_prob must be in [0, 1/num_types] = [0, {1.0 / num_types:.4g}], got {min_prob!r}")
+            raise ValueError(
+                f"min_prob must be in [0, 1/num_types] = [0, {1.0 / num_types:.4g}], got {min_prob!r}"
+            )
         if success_weight < 0.0 or stage_weight < 0.0:
-            raise ValueError(f"success_weight and stage_weight must be >= 0, got {success_weight}, {stage_weight}")
+            raise ValueError(
+                f"success_weight and stage_weight must be >= 0, got {success_weight}, {stage_weight}"
+            )
         if not 0.0 <= initial_success <= 1.0:
             raise ValueError(f"initial_success must be in [0, 1], got {initial_success!r}")
         self.num_types = num_types

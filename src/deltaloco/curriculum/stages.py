@@ -182,8 +182,12 @@ class StageCurriculum:
         self.success_streak.scatter_(1, idx, s_streak[:, None])
         self.failure_streak.scatter_(1, idx, f_streak[:, None])
 
-        episodes = torch.zeros(self.num_types, device=self.device).index_add_(0, self.terrain_type, done.float())
-        successes = torch.zeros(self.num_types, device=self.device).index_add_(0, self.terrain_type, win.float())
+        episodes = torch.zeros(self.num_types, device=self.device).index_add_(
+            0, self.terrain_type, done.float()
+        )
+        successes = torch.zeros(self.num_types, device=self.device).index_add_(
+            0, self.terrain_type, win.float()
+        )
         self._episodes += episodes
         self._successes += successes
         if self.sampler is not None:
@@ -251,7 +255,9 @@ class StageCurriculum:
         for key in ("stage_table", "success_streak", "failure_streak", "terrain_type"):
             value = state[key].to(self.device)
             if value.shape != getattr(self, key).shape:
-                raise ValueError(f"{key} has shape {tuple(value.shape)}, expected {tuple(getattr(self, key).shape)}")
+                raise ValueError(
+                    f"{key} has shape {tuple(value.shape)}, expected {tuple(getattr(self, key).shape)}"
+                )
             setattr(self, key, value.clone())
         if self.sampler is not None and "sampler" in state:
             self.sampler.load_state_dict(state["sampler"])

@@ -154,7 +154,9 @@ def progress_line(row: Mapping[str, Any], total: int, eta: timedelta, terrain_ty
         f"coll {row['time_collect_s']:.2f}s learn {row['time_learn_s']:.2f}s",
         f"rew/step {row['reward_per_step']:+.4f}",
     ]
-    stages = [f"{t} {row[f'curriculum/stage/{t}']:.2f}" for t in terrain_types if f"curriculum/stage/{t}" in row]
+    stages = [
+        f"{t} {row[f'curriculum/stage/{t}']:.2f}" for t in terrain_types if f"curriculum/stage/{t}" in row
+    ]
     if stages:
         parts.append("stage " + " ".join(stages))
     if row.get("evaluated") and "eval_mean_sr" in row:

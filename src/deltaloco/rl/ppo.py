@@ -39,7 +39,9 @@ def smoothness_loss(mu: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
         scalar ``sum(m * ||mu[t+1] - mu[t]||^2) / max(sum(m), 1)`` with ``m = 1 - done[t]``, ``t < T - 1``.
     """
     if mu.dim() != 3 or dones.shape != mu.shape[:2]:
-        raise ValueError(f"mu must be (T, n, A) and dones (T, n); got {tuple(mu.shape)} and {tuple(dones.shape)}")
+        raise ValueError(
+            f"mu must be (T, n, A) and dones (T, n); got {tuple(mu.shape)} and {tuple(dones.shape)}"
+        )
     valid = (dones[:-1] == 0).to(mu.dtype)
     sq = (mu[1:] - mu[:-1]).pow(2).sum(dim=-1)
     return (valid * sq).sum() / valid.sum().clamp(min=1.0)

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -33,8 +34,12 @@ def _mean(values: list[torch.Tensor | float]) -> float:
 class RunLogger(Logger):
     """rsl-rl ``Logger`` whose ``log`` writes ``metrics.csv`` / ``status.json`` and prints one line."""
 
-    def __init__(self, *, runner: DeltaRunner, metrics: MetricsTable, status: dict[str, Any], **kwargs: Any) -> None:
+    def __init__(
+        self, *, runner: DeltaRunner, metrics: MetricsTable, status: dict[str, Any], **kwargs: Any
+    ) -> None:
         super().__init__(**kwargs)
+        # rsl-rl would diff the repository around its own install; only ours is of interest.
+        self.git_status_repos = []
         self.runner = runner
         self.metrics = metrics
         self.status = status
@@ -75,7 +80,7 @@ class RunLogger(Logger):
             "time_iter_s": iter_time,
             "steps_per_s": steps / max(iter_time, 1e-9),
             "learning_rate": learning_rate,
-            "action_std": float(action_std.mean()),
+            "action_std": float(action_std.detach().mean()),
             "reward_per_step": float(self._reward_sum) / max(self._reward_steps, 1),
             "episode_reward": sum(self.rewbuffer) / len(self.rewbuffer) if self.rewbuffer else None,
             "episode_length": sum(self.lenbuffer) / len(self.lenbuffer) if self.lenbuffer else None,
@@ -97,7 +102,8 @@ class RunLogger(Logger):
             result = runner.evaluate(it)
             row["time_eval_s"] = time.time() - start
             row.update({f"eval_sr/{k}": float(v) for k, v in result.items()})
-            row["eval_mean_sr"] = sum(result.values()) / max(len(result), 1)
+            finite = [float(v) for v in result.values() if math.isfinite(float(v))]
+            row["eval_mean_sr"] = sum(finite) / len(finite) if finite else None
         self.metrics.append(row)
         if self.writer is not None:
             for key, value in row.items():
@@ -150,7 +156,9 @@ class DeltaRunner(OnPolicyRunner):
         import copy
 
         if eval_interval < 1 or print_every < 1:
-            raise ValueError(f"eval_interval and print_every must be >= 1, got {eval_interval}, {print_every}")
+            raise ValueError(
+                f"eval_interval and print_every must be >= 1, got {eval_interval}, {print_every}"
+            )
         super().__init__(env, copy.deepcopy(train_cfg), log_dir=str(run_dir), device=device)
         self.run_dir = Path(run_dir)
         self.checkpoint_dir = self.run_dir / "checkpoints"
@@ -194,7 +202,9 @@ class DeltaRunner(OnPolicyRunner):
         status["last_checkpoint_iteration"] = self.current_learning_iteration
         write_status(self.run_dir / "status.json", status)
 
-    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
+    def load(
+        self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
+    ):
         infos = super().load(path, load_cfg, strict, map_location or self.device)
         curriculum = getattr(self.env, "curriculum", None)
         if curriculum is not None and infos and "curriculum" in infos:

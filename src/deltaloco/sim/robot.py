@@ -115,7 +115,14 @@ class RobotSpec:
                 f"foot_geoms must be {NUM_FEET} distinct shape names in foot order {list(FOOT_ORDER)}, "
                 f"got {list(self.foot_geoms)}"
             )
-        positive = ("kp", "torque_limit", "action_scale", "foot_radius", "nominal_base_height", "spawn_base_height")
+        positive = (
+            "kp",
+            "torque_limit",
+            "action_scale",
+            "foot_radius",
+            "nominal_base_height",
+            "spawn_base_height",
+        )
         for key in positive:
             if not getattr(self, key) > 0.0:
                 raise ValueError(f"{key} must be > 0, got {getattr(self, key)}")
@@ -123,7 +130,9 @@ class RobotSpec:
             if not getattr(self, key) >= 0.0:
                 raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
         if len(set(self.undesired_contact_bodies)) != len(self.undesired_contact_bodies):
-            raise ValueError(f"undesired_contact_bodies has duplicates: {list(self.undesired_contact_bodies)}")
+            raise ValueError(
+                f"undesired_contact_bodies has duplicates: {list(self.undesired_contact_bodies)}"
+            )
         path = self.asset_path
         if path.suffix not in (".xml", ".urdf"):
             raise ValueError(f"robot asset must be an MJCF '.xml' or a '.urdf' file, got {path}")

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import newton
 import numpy as np
 import warp as wp
 
-import newton
 from deltaloco.sim.robot import NUM_FEET, NUM_JOINTS, RobotSpec
 
 
@@ -58,7 +58,9 @@ def _find(labels: list[str], name: str, what: str) -> int:
     matches = [i for i, label in enumerate(labels) if _short(label) == name]
     if len(matches) != 1:
         valid = sorted({_short(label) for label in labels})
-        raise ValueError(f"{what} {name!r} found {len(matches)} times in the robot asset; valid names: {valid}")
+        raise ValueError(
+            f"{what} {name!r} found {len(matches)} times in the robot asset; valid names: {valid}"
+        )
     return matches[0]
 
 
@@ -73,6 +75,28 @@ def terrain_height_at(heights: np.ndarray, resolution: float, origin: tuple[floa
     h00, h01 = heights[y0, x0], heights[y0, x0 + 1]
     h10, h11 = heights[y0 + 1, x0], heights[y0 + 1, x0 + 1]
     return (h00 * (1 - fx) + h01 * fx) * (1 - fy) + (h10 * (1 - fx) + h11 * fx) * fy
+
+
+def terrain_builder(
+    heights: np.ndarray, resolution: float, origin: tuple[float, float], contact_gap: float, friction: float
+) -> tuple[newton.ModelBuilder, int]:
+    """A builder holding only the static heightfield (global shape) placed so that ``heights[0, 0]``
+    is at ``origin``; returns it and the heightfield's shape index."""
+    ny, nx = heights.shape
+    hx, hy = 0.5 * (nx - 1) * resolution, 0.5 * (ny - 1) * resolution
+    builder = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+    builder.rigid_gap = contact_gap
+    cfg = newton.ModelBuilder.ShapeConfig(mu=friction, gap=contact_gap)
+    # explicit bounds: newton normalises the data to [0, 1] and rescales with them
+    field = newton.Heightfield(
+        data=heights, nrow=ny, ncol=nx, hx=hx, hy=hy, min_z=float(heights.min()), max_z=float(heights.max())
+    )
+    centre = wp.vec3(origin[0] + hx, origin[1] + hy, 0.0)
+    shape = builder.add_shape_heightfield(
+        heightfield=field, xform=wp.transform(centre, wp.quat_identity()), cfg=cfg
+    )
+    return builder, shape
 
 
 def _robot_builder(robot: RobotSpec, contact_gap: float) -> tuple[newton.ModelBuilder, dict]:
@@ -158,7 +182,9 @@ def build_scene(
     """
     heights = np.ascontiguousarray(heights, dtype=np.float32)
     if heights.ndim != 2 or min(heights.shape) < 2 or not np.all(np.isfinite(heights)):
-        raise ValueError(f"heights must be a finite (ny, nx) array with ny, nx >= 2, got shape {heights.shape}")
+        raise ValueError(
+            f"heights must be a finite (ny, nx) array with ny, nx >= 2, got shape {heights.shape}"
+        )
     if not resolution > 0.0:
         raise ValueError(f"resolution must be > 0 [m], got {resolution}")
     if num_envs < 1:
@@ -173,19 +199,13 @@ def build_scene(
     spawn_xy = np.asarray(spawn_xy, dtype=np.float64)
     if spawn_xy.shape != (num_envs, 2):
         raise ValueError(f"spawn_xy must have shape ({num_envs}, 2), got {spawn_xy.shape}")
-    spawn_z = terrain_height_at(heights, resolution, origin, spawn_xy) + robot.spawn_base_height + spawn_clearance
+    spawn_z = (
+        terrain_height_at(heights, resolution, origin, spawn_xy) + robot.spawn_base_height + spawn_clearance
+    )
 
     rb, loc = _robot_builder(robot, contact_gap)
 
-    builder = newton.ModelBuilder()
-    newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
-    builder.rigid_gap = contact_gap
-    cfg = newton.ModelBuilder.ShapeConfig(mu=terrain_friction, gap=contact_gap)
-    h_min, h_max = float(heights.min()), float(heights.max())
-    field = newton.Heightfield(data=heights, nrow=ny, ncol=nx, hx=hx, hy=hy, min_z=h_min, max_z=h_max)
-    terrain_shape = builder.add_shape_heightfield(
-        heightfield=field, xform=wp.transform(wp.vec3(centre[0], centre[1], 0.0), wp.quat_identity()), cfg=cfg
-    )
+    builder, terrain_shape = terrain_builder(heights, resolution, origin, contact_gap, terrain_friction)
     xforms = [
         wp.transform(wp.vec3(float(x), float(y), float(z)), wp.quat_identity())
         for (x, y), z in zip(spawn_xy, spawn_z)
@@ -214,7 +234,9 @@ def build_scene(
     for b, body in enumerate(loc["undesired"]):
         own = np.flatnonzero((loc["shape_body"] == body) & ~is_foot)
         rows = (shape_start[:, None] + own[None, :]).ravel()
-        slot[rows] = (num_envs * NUM_FEET + np.arange(num_envs)[:, None] * n_und + b).repeat(len(own), axis=1).ravel()
+        slot[rows] = (
+            (num_envs * NUM_FEET + np.arange(num_envs)[:, None] * n_und + b).repeat(len(own), axis=1).ravel()
+        )
 
     index = SceneIndex(
         joint_q_idx=(coord0 + loc["q_idx"][None, :]).astype(np.int32),

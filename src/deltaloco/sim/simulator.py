@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import contextlib
 
+import newton
 import numpy as np
 import torch
 import warp as wp
 
-import newton
 from deltaloco.sim import kernels as K
 from deltaloco.sim.robot import NUM_FEET, NUM_JOINTS, RobotSpec
 from deltaloco.sim.scene import SceneIndex, build_scene
@@ -236,7 +236,9 @@ class QuadrupedSim:
         )
         # MuJoCo pushes state_in into its own data first and writes state_out last, so stepping in
         # place keeps every view stable without a ping-pong copy.
-        self.solver.step(self.state, self.state, self.control, self.contacts, self.sim_dt, observables=self.observables)
+        self.solver.step(
+            self.state, self.state, self.control, self.contacts, self.sim_dt, observables=self.observables
+        )
         self._read_state()
         self._read_contacts()
 
@@ -256,17 +258,20 @@ class QuadrupedSim:
                 self._simulate()
 
     def capture(self) -> bool:
-        """Record :meth:`substep` in a CUDA graph (after one warm-up step); a no-op on the CPU.
+        """Record one substep as a warp graph and replay it in :meth:`substep`.
 
-        Returns whether a graph is in use. The warm-up step advances the simulation by ``sim_dt``.
+        On CUDA this is a CUDA graph; on the CPU warp records a replayable launch list, which is
+        bit-identical to eager stepping and ~10x faster (tests/sim check both). The warm-up step
+        needed to load every kernel is undone: the state is restored afterwards (``reset`` of all
+        envs), so capturing does not advance the simulation. Returns True.
         """
-        if not self.device.is_cuda:
-            return False
+        keep = self.snapshot()
         with self._streams():
             self._simulate()
             with wp.ScopedCapture(device=self.device) as cap:
                 self._simulate()
         self.graph = cap.graph
+        self.reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.torch_device), **keep)
         return True
 
     @contextlib.contextmanager
@@ -284,7 +289,9 @@ class QuadrupedSim:
     # ----------------------------------------------------------------- resets
     def _set_mask(self, mask: torch.Tensor) -> None:
         if mask.shape != (self.num_envs,) or mask.dtype != torch.bool:
-            raise ValueError(f"mask must be a bool tensor of shape ({self.num_envs},), got {mask.dtype} {mask.shape}")
+            raise ValueError(
+                f"mask must be a bool tensor of shape ({self.num_envs},), got {mask.dtype} {mask.shape}"
+            )
         self._mask_t[: self.num_envs].copy_(mask)
 
     def reset(
@@ -408,7 +415,12 @@ class QuadrupedSim:
             wp.launch(
                 K.set_dof_frictionloss_kernel,
                 dim=tuple(self.solver.mjc_dof_to_newton_dof.shape),
-                inputs=[self._world_mask, self._joint_friction, self.solver.mjc_dof_to_newton_dof, self._dof_to_joint],
+                inputs=[
+                    self._world_mask,
+                    self._joint_friction,
+                    self.solver.mjc_dof_to_newton_dof,
+                    self._dof_to_joint,
+                ],
                 outputs=[mjw.dof_frictionloss],
                 device=self.device,
             )

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.terrain.tile import Tile, TileSpec
+from deltaloco.terrain.tile import Tile
 
 Generator = Callable[..., Tile]
 _CALL_ARGS = ("stage", "rng", "spec")
@@ -78,8 +78,3 @@ def tile_rng(seed: int, name: str, *keys: int) -> np.random.Generator:
     return np.random.default_rng(
         np.random.SeedSequence(int(seed), spawn_key=(zlib.crc32(name.encode()), *keys))
     )
-
-
-def generate(gen: Generator, stage: int, rng: np.random.Generator, spec: TileSpec) -> Tile:
-    """Call a loaded generator."""
-    return gen(stage, rng, spec=spec)

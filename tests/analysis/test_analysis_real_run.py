@@ -1,0 +1,44 @@
+"""The tables from a real tiny CPU training run of deltaloco.train (slow: physics + PPO)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+from deltaloco import tables as cli
+from deltaloco.analysis.runs import load_runs
+from deltaloco.analysis.settings import build_settings
+from deltaloco.analysis.tables import build_efficiency, build_sim
+
+
+@pytest.mark.slow
+def test_tables_from_a_real_smoke_run(tmp_path):
+    runs = tmp_path / "runs"
+    cmd = [
+        sys.executable,
+        "-m",
+        "deltaloco.train",
+        "train=smoke",
+        "train.max_iterations=3",
+        "train.runner.save_interval=10",  # iteration 1 neither evaluates nor checkpoints: it is timed
+        f"train.runs_dir={runs}",
+        f"hydra.run.dir={tmp_path / 'hydra'}",
+    ]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+    runset = load_runs(runs)
+    (run,) = runset.runs
+    assert (run.encoder, run.map_tag, run.curriculum, run.state) == ("DELTA", "26x16", "standard", "finished")
+    eff = build_efficiency(runset)
+    it = eff.cell("DELTA 26x16", "iter_time_s")
+    assert it.n == 1 and math.isfinite(it.mean) and it.mean > 0
+    assert eff.cell("DELTA 26x16", "flops_m").mean == pytest.approx(eff.cell("DELTA 41x25", "flops_m").mean)
+    # The smoke run does not evaluate: SR cells are "—" with a footnote, never a number.
+    sr = build_sim(runset).cell("DELTA", "overall_avg")
+    assert sr.n == 0 and sr.display().startswith("—") and sr.notes
+    assert build_settings(runset).cell("L / D", "value").text == "3 / 64"
+    out = tmp_path / "out"
+    assert cli.main(["--runs", str(runs), "--out", str(out)]) == 0
+    assert run.name in (out / "README.md").read_text()

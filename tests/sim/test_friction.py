@@ -1,0 +1,34 @@
+"""Per-env friction randomisation writes only the masked envs, without touching the others."""
+
+import torch
+
+from deltaloco.sim import QuadrupedSim
+
+
+def test_foot_and_joint_friction_are_per_env(flat_sim: QuadrupedSim, robot):
+    sim = flat_sim
+    n = sim.num_envs
+    geom0 = sim.geom_friction().clone()
+    mask = torch.tensor([True, False, True, False])
+    mu = torch.tensor([0.3, 5.0, 1.2, 5.0])
+    sim.set_friction(mask, mu)
+    geom = sim.geom_friction()
+    changed = geom != geom0
+    assert not changed[~mask].any()
+    # per masked world: 4 foot geoms + the terrain change, to mu; nothing else
+    terrain_and_feet = changed[mask].sum(dim=1)
+    assert torch.equal(terrain_and_feet, torch.tensor([5, 5]))
+    for env in (0, 2):
+        assert torch.allclose(geom[env][changed[env]], mu[env].expand(5))
+
+    friction = torch.arange(n * 12, dtype=torch.float32).reshape(n, 12) * 0.01
+    before = sim.dof_frictionloss().clone()
+    sim.set_joint_friction(mask, friction)
+    after = sim.dof_frictionloss()
+    torch.testing.assert_close(after[mask], friction[mask])
+    assert torch.equal(after[~mask], before[~mask])
+    torch.testing.assert_close(before, torch.full_like(before, robot.joint_friction))
+    # restore the nominal values for the other tests sharing this simulator
+    everyone = torch.ones(n, dtype=torch.bool)
+    sim.set_friction(everyone, torch.full((n,), robot.friction))
+    sim.set_joint_friction(everyone, torch.full((n, 12), robot.joint_friction))

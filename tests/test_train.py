@@ -1,0 +1,101 @@
+import json
+import math
+
+import pandas as pd
+import pytest
+
+from deltaloco.config import compose
+from deltaloco.rl.logging import write_status
+from deltaloco.train import rsl_rl_config, run_name, train, unique_run_dir
+
+
+def test_run_name_and_unique_dirs(tmp_path):
+    cfg = compose(["encoder=ame", "map=high", "curriculum=fine", "seed=3"])
+    assert run_name(cfg, {"encoder": "ame"}) == "ame-41x25-fine-s3"
+    assert run_name(compose(["train.run_name=mine"])) == "mine"
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x-1").mkdir()
+    assert unique_run_dir(tmp_path, "x") == tmp_path / "x-2"
+    assert unique_run_dir(tmp_path, "y") == tmp_path / "y"
+
+
+def test_rsl_rl_config_is_a_plain_private_copy():
+    cfg = compose(["encoder=mlp"])
+    a, b = rsl_rl_config(cfg), rsl_rl_config(cfg)
+    assert isinstance(a["actor"]["encoder_cfg"], dict)
+    assert a["actor"]["encoder_cfg"]["_target_"].endswith("MlpEncoder")
+    assert a["logger"]["class_name"].endswith("NullWriter")
+    a["algorithm"].pop("class_name")
+    assert "class_name" in b["algorithm"]
+
+
+def test_finished_run_is_never_resumed(tmp_path):
+    cfg = compose([f"resume={tmp_path}"])
+    with pytest.raises(FileNotFoundError, match="not a run directory"):
+        train(cfg)
+    (tmp_path / "config.yaml").write_text("seed: 0\n")
+    write_status(tmp_path / "status.json", {"state": "finished"})
+    with pytest.raises(ValueError, match="finished"):
+        train(cfg)
+
+
+def _env_ready() -> bool:
+    try:
+        from deltaloco import envs
+    except ImportError:
+        return False
+    return hasattr(envs, "make_env")
+
+
+needs_env = pytest.mark.skipif(not _env_ready(), reason="deltaloco.envs.make_env is not available")
+
+
+def _smoke(tmp_path, *extra):
+    return compose(["train=smoke", f"train.runs_dir={tmp_path}", "train.runner.num_steps_per_env=4", *extra])
+
+
+def _check_metrics(run_dir, iterations):
+    df = pd.read_csv(run_dir / "metrics.csv")
+    assert df["iteration"].tolist() == list(range(iterations))
+    for col in (
+        "time_iter_s",
+        "time_collect_s",
+        "time_learn_s",
+        "reward_per_step",
+        "loss/value",
+        "env_steps",
+    ):
+        assert df[col].map(math.isfinite).all(), col
+    stage_cols = [c for c in df.columns if c.startswith("curriculum/stage/")]
+    assert stage_cols and df[stage_cols].ge(1).all().all()
+    numeric = df.select_dtypes("number")
+    assert not numeric.isin([math.inf, -math.inf]).any().any()
+    return df
+
+
+@needs_env
+@pytest.mark.slow
+@pytest.mark.parametrize("encoder", ["mlp", "ame", "delta"])
+def test_two_iteration_training(tmp_path, encoder):
+    run_dir = train(_smoke(tmp_path, f"encoder={encoder}"), choices={"encoder": encoder})
+    assert run_dir.name == f"{encoder}-26x16-standard-s0"
+    _check_metrics(run_dir, 2)
+    assert sorted(p.name for p in (run_dir / "checkpoints").glob("*.pt")) == ["model_0.pt", "model_1.pt"]
+    status = json.loads((run_dir / "status.json").read_text())
+    assert status["state"] == "finished" and status["iteration"] == 1
+
+
+@needs_env
+@pytest.mark.slow
+def test_resume_continues_after_latest_checkpoint(tmp_path):
+    run_dir = train(_smoke(tmp_path, "encoder=mlp", "train.max_iterations=3"))
+    # emulate a crash after iteration 1's checkpoint: the last checkpoint and the final state are lost
+    (run_dir / "checkpoints" / "model_2.pt").unlink()
+    status = json.loads((run_dir / "status.json").read_text())
+    write_status(run_dir / "status.json", {**status, "state": "running"})
+    resumed = train(compose([f"resume={run_dir}"]))
+    assert resumed == run_dir
+    df = _check_metrics(run_dir, 3)
+    assert df["env_steps"].is_monotonic_increasing
+    assert json.loads((run_dir / "status.json").read_text())["state"] == "finished"
+    assert (run_dir / "checkpoints" / "model_2.pt").is_file()
