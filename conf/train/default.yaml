@@ -13,6 +13,7 @@ train:
   # logged as metrics.csv eval_sr/<terrain>. null disables it.
   evaluator:
     _target_: deltaloco.envs.locomotion_env.Stage10Evaluator
+  max_wall_s: null            # [s] stop after the iteration that ends past this budget (checkpointed; resume=<run dir>)
   print_every: 1              # progress line every this many iterations
   init_at_random_ep_len: false
   # Handed to rsl-rl's OnPolicyRunner (deep-copied; rsl-rl pops keys).

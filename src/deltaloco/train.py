@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 import random
 import shutil
-import subprocess
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -24,8 +23,9 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from deltaloco.config import conf_dir, resolve_device
+from deltaloco.provenance import device_name, git_commit
 from deltaloco.rl.logging import MetricsTable, read_status, write_status
-from deltaloco.rl.runner import DeltaRunner, latest_checkpoint
+from deltaloco.rl.runner import DeltaRunner, WallBudgetReached, latest_checkpoint
 
 
 def run_name(cfg: DictConfig, choices: Mapping[str, str] | None = None) -> str:
@@ -49,26 +49,6 @@ def rsl_rl_config(cfg: DictConfig) -> dict[str, Any]:
     train_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
     train_cfg["logger"] = OmegaConf.to_container(cfg.logger, resolve=True)  # type: ignore[index]
     return copy.deepcopy(train_cfg)  # type: ignore[return-value]
-
-
-def _commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
-
-
-def _device_name(device: str) -> str:
-    if device.startswith("cuda") and torch.cuda.is_available():
-        return torch.cuda.get_device_name(torch.device(device))
-    return "cpu"
 
 
 def _seed_everything(seed: int) -> None:
@@ -102,6 +82,8 @@ def train(
 ) -> Path:
     """Train (or resume) one run; returns its run directory."""
     resume = cfg.get("resume")
+    # The budget belongs to this invocation, not to the run: a resumed run takes the caller's.
+    max_wall_s = cfg.train.get("max_wall_s")
     if resume:
         run_dir = Path(str(resume)).resolve()
         if not (run_dir / "config.yaml").is_file():
@@ -127,7 +109,7 @@ def train(
         status = {"state": "running", "iteration": -1, "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
     device = resolve_device(str(cfg.device))
-    status.update(run_name=run_dir.name, device=device, device_name=_device_name(device), commit=_commit())
+    status.update(run_name=run_dir.name, device=device, device_name=device_name(device), commit=git_commit())
     write_status(run_dir / "status.json", status)
     _seed_everything(int(cfg.seed) + max(ckpt_it + 1, 0))
 
@@ -142,6 +124,7 @@ def train(
         evaluator=build_evaluator(cfg, env, device),
         eval_interval=int(cfg.train.eval_interval),
         print_every=int(cfg.train.print_every),
+        max_wall_s=max_wall_s,
     )
     runner.add_git_repo_to_log(__file__)
     if checkpoint is not None:
@@ -155,7 +138,15 @@ def train(
         flush=True,
     )
     if remaining > 0:
-        runner.learn(remaining, init_at_random_ep_len=bool(cfg.train.init_at_random_ep_len))
+        try:
+            runner.learn(remaining, init_at_random_ep_len=bool(cfg.train.init_at_random_ep_len))
+        except WallBudgetReached as stop:
+            if runner.logger.writer is not None:
+                runner.logger.stop_logging_writer()
+            status.update(state="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S"), reason=str(stop))
+            write_status(run_dir / "status.json", status)
+            print(f"[deltaloco.train] {stop}; continue with: resume={run_dir}", flush=True)
+            return run_dir
     status.update(state="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
     write_status(run_dir / "status.json", status)
     return run_dir

@@ -22,6 +22,15 @@ from rsl_rl.utils.logger import Logger
 
 from deltaloco.rl.logging import MetricsTable, Progress, progress_line, write_status
 
+
+class WallBudgetReached(Exception):  # noqa: N818 - a control-flow signal, not an error
+    """Raised after the checkpoint of the last iteration that fit into ``train.max_wall_s``."""
+
+    def __init__(self, iteration: int) -> None:
+        super().__init__(f"wall-clock budget reached after iteration {iteration}")
+        self.iteration = iteration
+
+
 Evaluator = Callable[..., Mapping[str, float]]
 """``evaluator(policy=actor, iteration=it) -> {terrain_name: stage-10 success rate in [0, 1]}``."""
 
@@ -94,7 +103,10 @@ class RunLogger(Logger):
         if curriculum is not None:
             row.update({k: float(v) for k, v in curriculum.metrics().items()})
         evaluated = runner.evaluator is not None and (it + 1) % runner.eval_interval == 0
-        checkpointed = it % self.cfg["save_interval"] == 0 or it == total_it - 1
+        out_of_time = (
+            runner.deadline is not None and time.monotonic() >= runner.deadline and it < total_it - 1
+        )
+        checkpointed = it % self.cfg["save_interval"] == 0 or it == total_it - 1 or out_of_time
         row["evaluated"] = evaluated
         row["checkpointed"] = checkpointed
         if evaluated:
@@ -125,6 +137,9 @@ class RunLogger(Logger):
         self.ep_extras.clear()
         self._reward_sum.zero_()
         self._reward_steps = 0
+        if out_of_time:
+            runner.save(str(runner.checkpoint_dir / f"model_{it}.pt"))
+            raise WallBudgetReached(it)
 
 
 class DeltaRunner(OnPolicyRunner):
@@ -138,6 +153,8 @@ class DeltaRunner(OnPolicyRunner):
         status: initial ``status.json`` content (run name, device, commit...).
         evaluator: optional :data:`Evaluator`, called every ``eval_interval`` iterations.
         print_every: progress line every this many iterations.
+        max_wall_s: optional wall-clock budget [s]; when an iteration ends past it, the runner checkpoints
+            and raises :class:`WallBudgetReached` (the run stays resumable with ``resume=<run dir>``).
     """
 
     def __init__(
@@ -152,6 +169,7 @@ class DeltaRunner(OnPolicyRunner):
         evaluator: Evaluator | None = None,
         eval_interval: int = 50,
         print_every: int = 1,
+        max_wall_s: float | None = None,
     ) -> None:
         import copy
 
@@ -166,6 +184,8 @@ class DeltaRunner(OnPolicyRunner):
         self.evaluator = evaluator
         self.eval_interval = int(eval_interval)
         self.print_every = int(print_every)
+        # Stop (checkpointed, resumable) after the first iteration that ends past this many seconds.
+        self.deadline = None if max_wall_s is None else time.monotonic() + float(max_wall_s)
         self.logger = RunLogger(
             runner=self,
             metrics=metrics,
