@@ -9,7 +9,7 @@ substeps: 4                # physics steps of policy_dt / substeps = 0.0025 s ea
 episode_length_s: 4.0      # [s]
 action_scale: 0.1          # alpha_a [rad per unit action]
 action_clip: 100.0         # |a| bound before scaling (a safety net against NaN-producing actions)
-cuda_graph: false          # capture the whole policy step into a CUDA graph after warm-up (cuda only)
+cuda_graph: "off"          # cuda only: "physics" (warp graph per substep) or "step" (whole step in one graph)
 cuda_graph_warmup: 3       # plain steps before capture
 nan_check_interval: 100    # on cuda, check observations for NaN every k steps (every step on cpu)
 debug: false               # true: NaN check every step on every device

@@ -24,6 +24,35 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
+def _fmt(rate: float | None) -> str:
+    return "—" if rate is None else f"{rate:,.0f}"
+
+
+def _time_env(env, args: argparse.Namespace, device: str, *, physics: bool) -> dict[str, float]:  # noqa: ANN001
+    """Timed random-action policy steps (resets included); optionally the physics alone."""
+    n = env.num_envs
+    out: dict[str, float] = {}
+    with torch.inference_mode():
+        for _ in range(args.warmup):
+            env.step(2.0 * torch.rand(n, 12, device=device) - 1.0)
+        actions = 2.0 * torch.rand(args.steps, n, 12, device=device) - 1.0
+        _sync(device)
+        t0 = time.perf_counter()
+        for k in range(args.steps):
+            env.step(actions[k])
+        _sync(device)
+        out["env_steps_per_s"] = args.steps * n / (time.perf_counter() - t0)
+        out["ms_per_step"] = (time.perf_counter() - t0) / args.steps * 1e3
+        if physics:
+            t0 = time.perf_counter()
+            for _ in range(args.steps):
+                for _ in range(env.substeps):
+                    env.sim.substep(env.q_des)
+            _sync(device)
+            out["physics_steps_per_s"] = args.steps * n / (time.perf_counter() - t0)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m deltaloco.bench env", description=__doc__)
     ap.add_argument("--device", default="auto", help="cuda, cpu or auto")
@@ -31,7 +60,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--map", nargs="+", default=["26x16"], help="HxW map sizes, e.g. 26x16 41x25")
     ap.add_argument("--steps", type=int, default=200, help="timed policy steps per setting")
     ap.add_argument("--warmup", type=int, default=10, help="untimed steps first (compiles, graph capture)")
-    ap.add_argument("--cuda-graph", action="store_true", help="replay the physics substep as a CUDA graph")
+    ap.add_argument(
+        "--cuda-graph",
+        nargs="+",
+        default=["off"],
+        choices=["off", "physics", "step"],
+        help="env.cuda_graph modes to time (cuda only for physics/step)",
+    )
     ap.add_argument("--out", default="results/bench")
     ap.add_argument("overrides", nargs="*", help="extra Hydra overrides, e.g. terrain.resolution=0.05")
     args = ap.parse_args(list(argv) if argv is not None else None)
@@ -50,39 +85,28 @@ def main(argv: Sequence[str] | None = None) -> None:
     rows, commit = [], git_commit()
     for h, w in maps:
         for n in args.num_envs:
-            cfg = compose(
-                [
-                    f"map.rows={h}",
-                    f"map.cols={w}",
-                    f"env.cuda_graph={str(args.cuda_graph).lower()}",
-                    *args.overrides,
-                ]
-            )
-            env = make_env(cfg, device, num_envs=n)
-            with torch.inference_mode():
-                for _ in range(args.warmup):
-                    env.step(2.0 * torch.rand(n, 12, device=device) - 1.0)
-                actions = 2.0 * torch.rand(args.steps, n, 12, device=device) - 1.0
-                _sync(device)
-                t0 = time.perf_counter()
-                for k in range(args.steps):
-                    env.step(actions[k])
-                _sync(device)
-                dt = time.perf_counter() - t0
-            rate = args.steps * n / dt
-            rows.append(
-                {
+            for mode in args.cuda_graph:
+                cfg = compose([f"map.rows={h}", f"map.cols={w}", f"env.cuda_graph={mode}", *args.overrides])
+                row = {
                     "num_envs": n,
                     "map": f"{h}x{w}",
-                    "env_steps_per_s": rate,
+                    "cuda_graph": mode,
                     "device": device,
                     "commit": commit,
                 }
-            )
-            print(
-                f"[bench env] {h}x{w} num_envs={n}: {rate:,.0f} env-steps/s ({dt / args.steps * 1e3:.2f} ms/step)"
-            )
-            del env
+                try:
+                    row.update(
+                        _time_env(make_env(cfg, device, num_envs=n), args, device, physics=mode == "off")
+                    )
+                except Exception as err:  # one failing setting (e.g. out of memory) must not lose the others
+                    row.update(env_steps_per_s=None, error=f"{type(err).__name__}: {err}"[:300])
+                rows.append(row)
+                rate = row["env_steps_per_s"]
+                print(
+                    f"[bench env] {h}x{w} num_envs={n} cuda_graph={mode}: "
+                    + (f"{rate:,.0f} env-steps/s" if rate else row["error"]),
+                    flush=True,
+                )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "env.json").write_text(json.dumps(rows, indent=2) + "\n")
@@ -92,11 +116,16 @@ def main(argv: Sequence[str] | None = None) -> None:
         "",
         f"Card: {device_name(device)} ({device}); commit {commit}; {date}.",
         f"Random actions in [-1, 1], resets included, {args.steps} timed policy steps (4 substeps each) "
-        f"after {args.warmup} warm-up steps; cuda_graph={args.cuda_graph}.",
+        f"after {args.warmup} warm-up steps. `physics only`: the same number of 4-substep physics steps "
+        "without observations, rewards, curriculum or resets (eager; where the rest of the time goes).",
         "",
-        "| map | num_envs | env-steps/s |",
-        "|---|---:|---:|",
-        *[f"| {r['map']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} |" for r in rows],
+        "| map | num_envs | cuda_graph | env-steps/s | physics only (env-steps/s) |",
+        "|---|---:|---|---:|---:|",
+        *[
+            f"| {r['map']} | {r['num_envs']} | {r['cuda_graph']} | {_fmt(r['env_steps_per_s'])} | "
+            f"{_fmt(r.get('physics_steps_per_s'))} |" + (f" {r['error']} |" if r.get("error") else "")
+            for r in rows
+        ],
         "",
     ]
     (out / "env.md").write_text("\n".join(lines))

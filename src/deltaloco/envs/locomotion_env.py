@@ -4,9 +4,11 @@ One policy step (``step``): ``q_des = q_nom + action_scale * a``; 4 physics subs
 state is re-read and the reward terms accumulated; terminations; reward composition; curriculum update
 and masked reset of the finished envs (moved to their next (type, stage) tile); observations. Nothing
 in the step synchronises with the host (masks, ``torch.where``; the NaN check runs only every
-``nan_check_interval`` steps on cuda). ``cuda_graph=True`` replays the physics substep as the simulator's
-warp CUDA graph after ``cuda_graph_warmup`` steps; the torch part of the step stays eager (capturing the
-whole step in one torch graph is not done yet). See docs/environment.md.
+``nan_check_interval`` steps on cuda). ``cuda_graph`` (cuda only) after ``cuda_graph_warmup`` eager steps:
+``"physics"`` replays each physics substep as the simulator's warp CUDA graph (torch part eager);
+``"step"`` captures the whole training step (4 substeps with warp's kernels fork-joined into torch's
+capture stream, rewards, terminations, curriculum, resets, observations) into one torch CUDA graph.
+Evaluation mode always runs eagerly. See docs/environment.md.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ class LocomotionEnv(VecEnv):
         spawn_height: float,
         nan_check_interval: int = 100,
         debug: bool = False,
-        cuda_graph: bool = False,
+        cuda_graph: str = "off",
         cuda_graph_warmup: int = 3,
         cfg: Any = None,
         device: str | torch.device = "cpu",
@@ -75,10 +77,12 @@ class LocomotionEnv(VecEnv):
                 f"need substeps >= 1, policy_dt > 0, episode_length_s > 0; got {substeps}, {policy_dt}, {episode_length_s}"
             )
         self.device = torch.device(device)
-        if cuda_graph and self.device.type != "cuda":
-            raise ValueError(
-                f"cuda_graph=True needs a cuda device, got {self.device}; valid: cuda_graph=False on cpu"
-            )
+        modes = ("off", "physics", "step")
+        cuda_graph = {False: "off", True: "step"}.get(cuda_graph, cuda_graph)  # type: ignore[call-overload]
+        if cuda_graph not in modes:
+            raise ValueError(f"cuda_graph={cuda_graph!r}; valid: {', '.join(modes)}")
+        if cuda_graph != "off" and self.device.type != "cuda":
+            raise ValueError(f"cuda_graph={cuda_graph!r} needs a cuda device, got {self.device}; use 'off'")
         self.sim, self.terrain_map, self.terrain, self.curriculum = sim, terrain, height_query, curriculum
         self.rewards, self.terminations, self.command_sampler = rewards, terminations, commands
         self.map_sampler, self.map_noise, self.proprio_noise = map_sampler, map_noise, proprio_noise
@@ -101,8 +105,9 @@ class LocomotionEnv(VecEnv):
         self.nan_check_interval = (
             1 if (debug or self.device.type == "cpu") else max(1, int(nan_check_interval))
         )
-        self.use_cuda_graph, self.cuda_graph_warmup = bool(cuda_graph), int(cuda_graph_warmup)
+        self.cuda_graph_mode, self.cuda_graph_warmup = cuda_graph, int(cuda_graph_warmup)
         self._graph_ready = False
+        self._step_graph: torch.cuda.CUDAGraph | None = None
         self._steps_taken = 0
         self._static_actions = torch.zeros(commands.num_envs, 12, device=self.device)
         self.eval_distance = 3.2
@@ -199,12 +204,18 @@ class LocomotionEnv(VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """One policy step; returns clones so rsl-rl's storage never aliases the env's buffers."""
-        if self.use_cuda_graph and not self._graph_ready and self._steps_taken >= self.cuda_graph_warmup:
+        warm = self._steps_taken >= self.cuda_graph_warmup
+        if self.cuda_graph_mode == "physics" and not self._graph_ready and warm:
             # The physics substep (the bulk of the time) is replayed as a warp CUDA graph; the torch part
             # of the step stays eager but sync-free.
             self._graph_ready = self.sim.capture()
         self._static_actions.copy_(actions)
-        self._step_impl()
+        if self.cuda_graph_mode == "step" and self._fixed_tiles is None and warm:
+            if self._step_graph is None:
+                self._capture_step()
+            self._step_graph.replay()  # type: ignore[union-attr]
+        else:
+            self._step_impl()
         self._steps_taken += 1
         if self._steps_taken % self.nan_check_interval == 0:
             check_finite(self._obs, self.num_cells)
@@ -212,6 +223,18 @@ class LocomotionEnv(VecEnv):
         log.update(zip(self.terminations.log_names, self.terminations.log_values.clone().unbind(0)))
         extras = {"time_outs": self.time_out_buf.clone(), "log": log}
         return self._obs.clone(), self.reward_buf.clone(), self.done_buf.clone(), extras
+
+    def _capture_step(self) -> None:
+        """Record :meth:`_step_impl` into one CUDA graph. torch captures on a side stream; the simulator's
+        warp kernels run on warp's stream, which ``sim`` orders after torch's and back with device
+        events, so they are forked into and joined back to the same capture. Capturing records without
+        executing; the caller replays the graph for this step."""
+        graph = torch.cuda.CUDAGraph()
+        torch.cuda.synchronize(self.device)
+        with torch.cuda.graph(graph):
+            self._step_impl()
+        torch.cuda.synchronize(self.device)
+        self._step_graph = graph
 
     def _step_impl(self) -> None:
         a = self._static_actions.clamp(-self.action_clip, self.action_clip)
