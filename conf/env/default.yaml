@@ -16,9 +16,10 @@ debug: false               # true: NaN check every step on every device
 full_orientation: true     # map points in the full base frame (false: heading frame, see docs/environment.md)
 
 # Training command distribution, drawn once per episode (uniform) [m/s, m/s, rad/s]. Our choice: the
-# paper gives only the evaluation protocol.
+# paper gives only the evaluation protocol. v_x stays >= 0.3 m/s so that the curriculum's success rule
+# (displacement >= ratio * |v_cmd| * t) cannot be met by standing still on a hard tile.
 commands:
-  lin_vel_x: [0.0, 1.2]
+  lin_vel_x: [0.3, 1.2]
   lin_vel_y: [-0.3, 0.3]
   ang_vel_z: [-0.5, 0.5]
 # Paper's stage-10 evaluation: v_x = 1.0 m/s, v_y = 0, omega_z ~ U(-0.5, 0.5) rad/s.

@@ -7,6 +7,7 @@ train:
   max_iterations: 30000       # paper: 30,000 PPO iterations
   runs_dir: runs              # run directories go to <runs_dir>/<name>/
   run_name: null              # null -> <encoder>-<map.tag>-<curriculum.name>-s<seed> (unique suffix if taken)
+  if_exists: new              # run dir taken: new = unique -<k> suffix; skip_or_resume = skip finished, resume unfinished (sweeps, docs/sweeps.md)
   eval_interval: 50           # iterations between evaluations (paper: 50)
   # Env-side stage-10 evaluation (paper protocol): the target is called with cfg=, env=, device= and
   # returns a callable evaluator(policy=actor, iteration=it) -> {terrain: success rate in [0, 1]},

@@ -5,15 +5,26 @@ Builds the env (``deltaloco.envs.make_env(cfg, device)``), the rsl-rl runner (:c
 ``<train.runs_dir>/<name>/`` with ``config.yaml``, ``metrics.csv``, ``checkpoints/``, ``status.json``
 (docs/architecture.md, docs/training.md). ``resume=<run dir>`` continues an unfinished run from its
 latest checkpoint with the run's stored config; a finished run is never written to.
+
+``train.if_exists`` says what happens when ``<runs_dir>/<name>`` already exists (see :func:`plan_run`):
+``new`` (default) starts a new run beside it with a ``-<k>`` suffix; ``skip_or_resume`` (the sweeps,
+docs/sweeps.md) skips a finished run, resumes an unfinished one from its latest checkpoint and refuses a
+directory whose stored config differs from the composed one, so re-running a sweep is safe.
+
+Multi-GPU: launched by ``torchrun`` (``WORLD_SIZE`` > 1), every rank trains on ``cuda:<LOCAL_RANK>``
+through rsl-rl's own multi-GPU support; only rank 0 writes the run directory.
 """
 
 from __future__ import annotations
 
 import copy
+import os
 import random
 import shutil
+import socket
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +37,26 @@ from deltaloco.config import conf_dir, resolve_device
 from deltaloco.provenance import device_name, git_commit
 from deltaloco.rl.logging import MetricsTable, read_status, write_status
 from deltaloco.rl.runner import DeltaRunner, WallBudgetReached, latest_checkpoint
+
+IF_EXISTS = ("new", "skip_or_resume")
+"""Valid ``train.if_exists`` values."""
+
+INVOCATION_KEYS = (
+    "resume",
+    "device",
+    "logger",
+    "train.if_exists",
+    "train.max_wall_s",
+    "train.print_every",
+    "train.runs_dir",
+    "train.run_name",
+)
+"""Config keys (and key prefixes) that belong to one invocation, not to the run: they may differ between
+the stored ``config.yaml`` and a re-run of the same job without making it a different experiment."""
+
+RANK_SEED_STRIDE = 1_000_003
+"""Rank ``r`` seeds its RNGs with ``seed + next_iteration + r * stride``: distinct streams per rank
+(iterations stay far below the stride)."""
 
 
 def run_name(cfg: DictConfig, choices: Mapping[str, str] | None = None) -> str:
@@ -42,6 +73,157 @@ def unique_run_dir(root: Path, name: str) -> Path:
     while path.exists():
         path, k = root / f"{name}-{k}", k + 1
     return path
+
+
+class RunConflict(ValueError):
+    """``train.if_exists=skip_or_resume`` found a directory it must not touch (another experiment's run,
+    a run alive in another process, or not a run directory at all)."""
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What :func:`train` will do with a run directory.
+
+    ``action``: ``new`` (create ``run_dir``), ``restart`` (an unfinished run that never checkpointed:
+    start over in place), ``resume`` (continue from ``checkpoint``) or ``skip`` (finished: left alone).
+    """
+
+    action: str
+    run_dir: Path
+    reason: str
+    checkpoint: Path | None = None
+    checkpoint_iteration: int = -1
+
+
+def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(node, dict):
+        out: dict[str, Any] = {}
+        for k, v in node.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: node}
+
+
+def config_diff(stored: DictConfig, current: DictConfig, *, limit: int = 8) -> list[str]:
+    """Resolved keys whose values differ between two run configs, ignoring :data:`INVOCATION_KEYS`;
+    each entry ``"key: stored -> current"`` (at most ``limit``, then a count)."""
+    a = _flatten(OmegaConf.to_container(stored, resolve=True))
+    b = _flatten(OmegaConf.to_container(current, resolve=True))
+
+    def ignored(key: str) -> bool:
+        return any(key == k or key.startswith(k + ".") for k in INVOCATION_KEYS)
+
+    missing = object()
+    keys = sorted(k for k in set(a) | set(b) if not ignored(k) and a.get(k, missing) != b.get(k, missing))
+    out = [f"{k}: {a.get(k, '<absent>')!r} -> {b.get(k, '<absent>')!r}" for k in keys[:limit]]
+    if len(keys) > limit:
+        out.append(f"... and {len(keys) - limit} more")
+    return out
+
+
+def _alive_elsewhere(status: Mapping[str, Any]) -> bool:
+    """True if ``status`` names a live process on this host other than ours (a concurrent trainer)."""
+    pid, host = status.get("pid"), status.get("host")
+    if not isinstance(pid, int) or host != socket.gethostname() or pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def plan_run(cfg: DictConfig, choices: Mapping[str, str] | None = None) -> RunPlan:
+    """Decide, from the composed ``cfg`` and the disk only (nothing is written), what to do with the
+    run named :func:`run_name` under ``train.runs_dir`` according to ``train.if_exists``.
+
+    Raises:
+        ValueError: unknown ``train.if_exists``.
+        RunConflict: ``skip_or_resume`` found a directory that is not a run, a run with a different
+            config (:func:`config_diff`), or an unfinished run alive in another process on this host.
+    """
+    mode = str(cfg.train.get("if_exists") or "new")
+    if mode not in IF_EXISTS:
+        raise ValueError(f"train.if_exists={mode!r}; valid: {', '.join(IF_EXISTS)}")
+    root = Path(str(cfg.train.runs_dir)).resolve()
+    name = run_name(cfg, choices)
+    if mode == "new":
+        return RunPlan("new", unique_run_dir(root, name), "a new run directory")
+    path = root / name
+    if not path.exists():
+        return RunPlan("new", path, "no run directory yet")
+    if not (path / "config.yaml").is_file():
+        raise RunConflict(f"{path} exists but is not a run directory (no config.yaml); move it away")
+    diff = config_diff(OmegaConf.load(path / "config.yaml"), cfg)  # type: ignore[arg-type]
+    if diff:
+        raise RunConflict(
+            f"{path} holds a run with a different config ({'; '.join(diff)}). Pick another "
+            "train.runs_dir or train.run_name, or continue it as it was with resume=<run dir>"
+        )
+    status = read_status(path / "status.json")
+    state = status.get("state", "unknown")
+    if state == "finished":
+        return RunPlan("skip", path, f"finished ({int(status.get('iteration', -1)) + 1} iterations)")
+    if state == "running" and _alive_elsewhere(status):
+        raise RunConflict(
+            f"{path} is being trained by process {status['pid']} on this host; wait for it, or if that "
+            "process is not a trainer, resume with resume=<run dir>"
+        )
+    try:
+        checkpoint, it = latest_checkpoint(path)
+    except FileNotFoundError:
+        return RunPlan("restart", path, f"state {state!r} without a checkpoint: starts over")
+    return RunPlan("resume", path, f"state {state!r}, resumes after iteration {it}", checkpoint, it)
+
+
+@dataclass(frozen=True)
+class DistEnv:
+    """The torchrun process layout (``WORLD_SIZE``, ``RANK``, ``LOCAL_RANK``; 1, 0, 0 without torchrun)."""
+
+    world_size: int = 1
+    rank: int = 0
+    local_rank: int = 0
+
+    @classmethod
+    def from_environ(cls) -> DistEnv:
+        env = os.environ
+        return cls(int(env.get("WORLD_SIZE", "1")), int(env.get("RANK", "0")), int(env.get("LOCAL_RANK", "0")))
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+
+def learner_device(device: str, dist: DistEnv, *, cuda_devices: int | None = None) -> str:
+    """The torch device of this process: ``resolve_device(device)`` in one process; under torchrun
+    ``cuda:<LOCAL_RANK>``, because rsl-rl 5.5.1 joins the process group with the nccl backend only and
+    requires exactly that device (so multi-process training on the CPU is not possible).
+
+    Args:
+        device: ``cfg.device`` (``auto``, ``cpu``, ``cuda``, ``cuda:<i>``).
+        dist: the process layout.
+        cuda_devices: visible CUDA devices (default ``torch.cuda.device_count()``).
+    """
+    if dist.world_size <= 1:
+        return resolve_device(device)
+    count = torch.cuda.device_count() if cuda_devices is None else cuda_devices
+    want = f"cuda:{dist.local_rank}"
+    if count == 0:
+        raise RuntimeError(
+            f"multi-process training (WORLD_SIZE={dist.world_size}) needs CUDA: rsl-rl joins the process "
+            "group with the nccl backend and trains rank r on cuda:<LOCAL_RANK>. On the CPU, train in one "
+            "process (without torchrun)."
+        )
+    if device not in ("auto", "cuda", want):
+        raise ValueError(
+            f"device={device!r} under torchrun (LOCAL_RANK={dist.local_rank}); valid: auto, cuda or {want} "
+            "(each rank trains on its own cuda:<LOCAL_RANK>)"
+        )
+    if dist.local_rank >= count:
+        raise RuntimeError(f"LOCAL_RANK={dist.local_rank} but only {count} CUDA device(s) are visible")
+    return want
 
 
 def rsl_rl_config(cfg: DictConfig) -> dict[str, Any]:
@@ -77,41 +259,87 @@ def build_evaluator(cfg: DictConfig, env: Any, device: str):  # noqa: ANN201
     return factory(cfg=cfg, env=env, device=device)
 
 
+def _resume_plan(resume: str) -> tuple[RunPlan, DictConfig]:
+    run_dir = Path(resume).resolve()
+    if not (run_dir / "config.yaml").is_file():
+        raise FileNotFoundError(f"resume={resume}: not a run directory (no config.yaml)")
+    if read_status(run_dir / "status.json").get("state") == "finished":
+        raise ValueError(f"resume={resume}: the run is finished and is never overwritten; start a new run")
+    checkpoint, it = latest_checkpoint(run_dir)
+    return RunPlan("resume", run_dir, "resume=", checkpoint, it), OmegaConf.load(run_dir / "config.yaml")  # type: ignore[return-value]
+
+
+def _follower_plan(cfg: DictConfig, choices: Mapping[str, str] | None) -> RunPlan:
+    """A rank > 0's view of :func:`plan_run`: only what it needs (skip, or which checkpoint), without
+    the checks that rank 0's own writes could trip. Rank 0 cannot write a checkpoint before every rank
+    joined the process group, so the checkpoint seen here is the one rank 0 resumes from (verified)."""
+    if str(cfg.train.get("if_exists") or "new") == "new":
+        return RunPlan("new", Path(str(cfg.train.runs_dir)).resolve() / run_name(cfg, choices), "follower")
+    path = Path(str(cfg.train.runs_dir)).resolve() / run_name(cfg, choices)
+    if read_status(path / "status.json").get("state") == "finished":
+        return RunPlan("skip", path, "finished")
+    try:
+        checkpoint, it = latest_checkpoint(path)
+    except FileNotFoundError:
+        return RunPlan("new", path, "follower")
+    return RunPlan("resume", path, "follower", checkpoint, it)
+
+
+def _start_run_dir(plan: RunPlan, cfg: DictConfig, hydra_output: Path | None) -> tuple[MetricsTable, dict]:
+    """Create (or, for ``restart``, reset in place) the run directory of a new run (rank 0 only)."""
+    plan.run_dir.mkdir(parents=True, exist_ok=plan.action == "restart")
+    OmegaConf.save(cfg, plan.run_dir / "config.yaml", resolve=True)
+    if hydra_output is not None and (hydra_output / ".hydra").is_dir():
+        shutil.copytree(hydra_output / ".hydra", plan.run_dir / ".hydra", dirs_exist_ok=True)
+    status = {"state": "running", "iteration": -1, "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    return MetricsTable(plan.run_dir / "metrics.csv"), status
+
+
 def train(
     cfg: DictConfig, *, choices: Mapping[str, str] | None = None, hydra_output: Path | None = None
 ) -> Path:
-    """Train (or resume) one run; returns its run directory."""
-    resume = cfg.get("resume")
+    """Train, resume or (``train.if_exists=skip_or_resume``, finished) skip one run; returns its run
+    directory. Under torchrun only rank 0 writes it; every rank returns the same path."""
+    dist = DistEnv.from_environ()
+    device = learner_device(str(cfg.device), dist)  # before any disk access: a bad layout writes nothing
     # The budget belongs to this invocation, not to the run: a resumed run takes the caller's.
     max_wall_s = cfg.train.get("max_wall_s")
+    resume = cfg.get("resume")
     if resume:
-        run_dir = Path(str(resume)).resolve()
-        if not (run_dir / "config.yaml").is_file():
-            raise FileNotFoundError(f"resume={resume}: not a run directory (no config.yaml)")
-        status = read_status(run_dir / "status.json")
-        if status.get("state") == "finished":
-            raise ValueError(
-                f"resume={resume}: the run is finished and is never overwritten; start a new run"
-            )
-        cfg = OmegaConf.load(run_dir / "config.yaml")  # type: ignore[assignment]
-        checkpoint, ckpt_it = latest_checkpoint(run_dir)
-        metrics = MetricsTable(run_dir / "metrics.csv", keep_upto=ckpt_it)
-        status.update(state="running", resumed_from=str(checkpoint.relative_to(run_dir)))
+        plan, cfg = _resume_plan(str(resume))
+    elif dist.is_main:
+        plan = plan_run(cfg, choices)
+        if plan.action == "resume":
+            cfg = OmegaConf.load(plan.run_dir / "config.yaml")  # type: ignore[assignment]
     else:
-        root = Path(str(cfg.train.runs_dir)).resolve()
-        run_dir = unique_run_dir(root, run_name(cfg, choices))
-        run_dir.mkdir(parents=True)
-        OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
-        if hydra_output is not None and (hydra_output / ".hydra").is_dir():
-            shutil.copytree(hydra_output / ".hydra", run_dir / ".hydra")
-        metrics = MetricsTable(run_dir / "metrics.csv")
-        checkpoint, ckpt_it = None, -1
-        status = {"state": "running", "iteration": -1, "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        plan = _follower_plan(cfg, choices)
+        if plan.action == "resume":
+            cfg = OmegaConf.load(plan.run_dir / "config.yaml")  # type: ignore[assignment]
+    if plan.action == "skip":
+        print(f"[deltaloco.train] skip {plan.run_dir}: {plan.reason}", flush=True)
+        return plan.run_dir
 
-    device = resolve_device(str(cfg.device))
-    status.update(run_name=run_dir.name, device=device, device_name=device_name(device), commit=git_commit())
-    write_status(run_dir / "status.json", status)
-    _seed_everything(int(cfg.seed) + max(ckpt_it + 1, 0))
+    run_dir, checkpoint, ckpt_it = plan.run_dir, plan.checkpoint, plan.checkpoint_iteration
+    status: dict[str, Any] = {}
+    metrics: MetricsTable | None = None
+    if dist.is_main:
+        if checkpoint is not None:
+            metrics = MetricsTable(run_dir / "metrics.csv", keep_upto=ckpt_it)
+            status = read_status(run_dir / "status.json")
+            status.update(state="running", resumed_from=str(checkpoint.relative_to(run_dir)))
+        else:
+            metrics, status = _start_run_dir(plan, cfg, hydra_output)
+        status.update(
+            run_name=run_dir.name,
+            device=device,
+            device_name=device_name(device),
+            commit=git_commit(),
+            host=socket.gethostname(),
+            pid=os.getpid(),
+            world_size=dist.world_size,
+        )
+        write_status(run_dir / "status.json", status)
+    _seed_everything(int(cfg.seed) + max(ckpt_it + 1, 0) + RANK_SEED_STRIDE * dist.rank)
 
     env = build_env(cfg, device)
     runner = DeltaRunner(
@@ -121,20 +349,48 @@ def train(
         device=device,
         status=status,
         metrics=metrics,
-        evaluator=build_evaluator(cfg, env, device),
+        evaluator=build_evaluator(cfg, env, device) if dist.is_main else None,
         eval_interval=int(cfg.train.eval_interval),
         print_every=int(cfg.train.print_every),
         max_wall_s=max_wall_s,
     )
+    try:
+        return _learn(runner, cfg, dist, run_dir, checkpoint, ckpt_it, status, metrics)
+    finally:
+        if dist.world_size > 1 and torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
+
+
+def _learn(
+    runner: DeltaRunner,
+    cfg: DictConfig,
+    dist: DistEnv,
+    run_dir: Path,
+    checkpoint: Path | None,
+    ckpt_it: int,
+    status: dict[str, Any],
+    metrics: MetricsTable | None,
+) -> Path:
+    if dist.world_size > 1:
+        # Every rank must start from the checkpoint rank 0 chose (see _follower_plan); rank 0's run
+        # directory (it may carry a -<k> suffix) is the one every rank reports.
+        mine = None if checkpoint is None else checkpoint.name
+        shared = [str(run_dir), mine]
+        torch.distributed.broadcast_object_list(shared, src=0)
+        if shared[1] != mine:
+            raise RuntimeError(f"rank {dist.rank} found checkpoint {mine}, rank 0 {shared[1]} in {run_dir}")
+        run_dir = Path(shared[0])
     runner.add_git_repo_to_log(__file__)
     if checkpoint is not None:
         runner.load(str(checkpoint))
         runner.current_learning_iteration = ckpt_it + 1
-        steps = [r.get("env_steps") for r in metrics.rows if r.get("env_steps")]
+        rows = metrics.rows if metrics is not None else []
+        steps = [r.get("env_steps") for r in rows if r.get("env_steps")]
         runner.logger.env_steps_offset = int(float(steps[-1])) if steps else 0  # type: ignore[attr-defined]
     remaining = int(cfg.train.max_iterations) - runner.current_learning_iteration
     print(
-        f"[deltaloco.train] run {run_dir} on {device}: {remaining} iterations, {env.num_envs} envs",
+        f"[deltaloco.train] run {run_dir} on {runner.device} (rank {dist.rank}/{dist.world_size}): "
+        f"{remaining} iterations, {runner.env.num_envs} envs",
         flush=True,
     )
     if remaining > 0:
@@ -143,12 +399,14 @@ def train(
         except WallBudgetReached as stop:
             if runner.logger.writer is not None:
                 runner.logger.stop_logging_writer()
-            status.update(state="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S"), reason=str(stop))
-            write_status(run_dir / "status.json", status)
-            print(f"[deltaloco.train] {stop}; continue with: resume={run_dir}", flush=True)
+            if dist.is_main:
+                status.update(state="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S"), reason=str(stop))
+                write_status(run_dir / "status.json", status)
+                print(f"[deltaloco.train] {stop}; continue with: resume={run_dir}", flush=True)
             return run_dir
-    status.update(state="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
-    write_status(run_dir / "status.json", status)
+    if dist.is_main:
+        status.update(state="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+        write_status(run_dir / "status.json", status)
     return run_dir
 
 

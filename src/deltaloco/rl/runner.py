@@ -5,6 +5,10 @@
 - the logger (:class:`RunLogger`, an rsl-rl ``Logger``) turns every iteration into one ``metrics.csv`` row,
   a progress line, log-writer scalars and ``status.json``, and runs the periodic evaluation;
 - ``save``/``load`` put checkpoints in ``<run>/checkpoints/model_<it>.pt`` with the curriculum state.
+
+Multi-GPU (torchrun, rsl-rl's own support): every rank runs the same loop on its own GPU; only rank 0
+writes the run directory (metrics, status, checkpoints) and evaluates, and rank 0's clock decides the
+wall-clock stop so that all ranks leave after the same iteration.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ class RunLogger(Logger):
     """rsl-rl ``Logger`` whose ``log`` writes ``metrics.csv`` / ``status.json`` and prints one line."""
 
     def __init__(
-        self, *, runner: DeltaRunner, metrics: MetricsTable, status: dict[str, Any], **kwargs: Any
+        self, *, runner: DeltaRunner, metrics: MetricsTable | None, status: dict[str, Any], **kwargs: Any
     ) -> None:
         super().__init__(**kwargs)
         # rsl-rl would diff the repository around its own install; only ours is of interest.
@@ -75,9 +79,18 @@ class RunLogger(Logger):
         rnd_weight: float | None,
         **_: Any,
     ) -> None:
+        runner = self.runner
+        out_of_time = it < total_it - 1 and runner.past_deadline()
+        if not runner.is_main:
+            # Ranks > 0 keep no records; their statistics only feed the shared gradient.
+            self.ep_extras.clear()
+            self._reward_sum.zero_()
+            self._reward_steps = 0
+            if out_of_time:
+                raise WallBudgetReached(it)
+            return
         if self.progress is None or self.progress.total != total_it:
             self.progress = Progress(total_it)
-        runner = self.runner
         steps = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size
         self.tot_timesteps += steps
         iter_time = collect_time + learn_time
@@ -103,9 +116,6 @@ class RunLogger(Logger):
         if curriculum is not None:
             row.update({k: float(v) for k, v in curriculum.metrics().items()})
         evaluated = runner.evaluator is not None and (it + 1) % runner.eval_interval == 0
-        out_of_time = (
-            runner.deadline is not None and time.monotonic() >= runner.deadline and it < total_it - 1
-        )
         checkpointed = it % self.cfg["save_interval"] == 0 or it == total_it - 1 or out_of_time
         row["evaluated"] = evaluated
         row["checkpointed"] = checkpointed
@@ -116,7 +126,7 @@ class RunLogger(Logger):
             row.update({f"eval_sr/{k}": float(v) for k, v in result.items()})
             finite = [float(v) for v in result.values() if math.isfinite(float(v))]
             row["eval_mean_sr"] = sum(finite) / len(finite) if finite else None
-        self.metrics.append(row)
+        self.metrics.append(row)  # type: ignore[union-attr] - set on rank 0
         if self.writer is not None:
             for key, value in row.items():
                 if isinstance(value, (int, float)) and not isinstance(value, bool) and key != "iteration":
@@ -151,6 +161,7 @@ class DeltaRunner(OnPolicyRunner):
         run_dir: the run directory (exists).
         device: torch device of the learner.
         status: initial ``status.json`` content (run name, device, commit...).
+        metrics: the run's ``metrics.csv`` (None on ranks > 0, which write nothing).
         evaluator: optional :data:`Evaluator`, called every ``eval_interval`` iterations.
         print_every: progress line every this many iterations.
         max_wall_s: optional wall-clock budget [s]; when an iteration ends past it, the runner checkpoints
@@ -165,7 +176,7 @@ class DeltaRunner(OnPolicyRunner):
         run_dir: Path,
         device: str,
         status: dict[str, Any],
-        metrics: MetricsTable,
+        metrics: MetricsTable | None,
         evaluator: Evaluator | None = None,
         eval_interval: int = 50,
         print_every: int = 1,
@@ -180,7 +191,10 @@ class DeltaRunner(OnPolicyRunner):
         super().__init__(env, copy.deepcopy(train_cfg), log_dir=str(run_dir), device=device)
         self.run_dir = Path(run_dir)
         self.checkpoint_dir = self.run_dir / "checkpoints"
-        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        if self.is_main:
+            self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        elif metrics is not None or evaluator is not None:
+            raise ValueError("ranks > 0 write no metrics and run no evaluator: pass None for both")
         self.evaluator = evaluator
         self.eval_interval = int(eval_interval)
         self.print_every = int(print_every)
@@ -200,6 +214,22 @@ class DeltaRunner(OnPolicyRunner):
             device=self.device,
         )
 
+    @property
+    def is_main(self) -> bool:
+        """Rank 0 (or the only process): the one that writes the run directory."""
+        return self.gpu_global_rank == 0
+
+    def past_deadline(self) -> bool:
+        """Whether the ``max_wall_s`` budget is spent; under torchrun rank 0's answer, for all ranks."""
+        if self.deadline is None:
+            return False
+        late = time.monotonic() >= self.deadline
+        if self.is_distributed:
+            flag = torch.tensor([float(late)], device=self.device)
+            torch.distributed.broadcast(flag, src=0)
+            late = bool(flag.item())
+        return late
+
     def evaluate(self, iteration: int) -> Mapping[str, float]:
         """Run the evaluator on the deterministic actor; training mode is restored afterwards."""
         self.alg.eval_mode()
@@ -210,7 +240,10 @@ class DeltaRunner(OnPolicyRunner):
             self.alg.train_mode()
 
     def save(self, path: str, infos: dict | None = None) -> None:
-        """Save ``checkpoints/model_<it>.pt`` (rsl-rl names the file; we pick the folder) with the curriculum."""
+        """Save ``checkpoints/model_<it>.pt`` (rsl-rl names the file; we pick the folder) with the curriculum
+        (rank 0 only)."""
+        if not self.is_main:
+            return
         target = self.checkpoint_dir / Path(path).name
         infos = dict(infos or {})
         curriculum = getattr(self.env, "curriculum", None)
