@@ -18,6 +18,7 @@ through rsl-rl's own multi-GPU support; only rank 0 writes the run directory.
 from __future__ import annotations
 
 import copy
+import gc
 import os
 import random
 import shutil
@@ -165,7 +166,7 @@ def plan_run(cfg: DictConfig, choices: Mapping[str, str] | None = None) -> RunPl
     status = read_status(path / "status.json")
     state = status.get("state", "unknown")
     if state == "finished":
-        return RunPlan("skip", path, f"finished ({int(status.get('iteration', -1)) + 1} iterations)")
+        return RunPlan("skip", path, f"finished after {int(status.get('iteration', -1)) + 1} iterations")
     if state == "running" and _alive_elsewhere(status):
         raise RunConflict(
             f"{path} is being trained by process {status['pid']} on this host; wait for it, or if that "
@@ -189,7 +190,9 @@ class DistEnv:
     @classmethod
     def from_environ(cls) -> DistEnv:
         env = os.environ
-        return cls(int(env.get("WORLD_SIZE", "1")), int(env.get("RANK", "0")), int(env.get("LOCAL_RANK", "0")))
+        return cls(
+            int(env.get("WORLD_SIZE", "1")), int(env.get("RANK", "0")), int(env.get("LOCAL_RANK", "0"))
+        )
 
     @property
     def is_main(self) -> bool:
@@ -318,7 +321,26 @@ def train(
     if plan.action == "skip":
         print(f"[deltaloco.train] skip {plan.run_dir}: {plan.reason}", flush=True)
         return plan.run_dir
+    try:
+        return _run_planned(plan, cfg, dist, device, max_wall_s, hydra_output)
+    finally:
+        if dist.world_size > 1 and torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
+        # The runner and its logger reference each other: collect them now, so that the next job of a
+        # multirun (same process) gets their memory back.
+        gc.collect()
+        if torch.cuda.is_available():
+            torch.cuda.empty_cache()
 
+
+def _run_planned(
+    plan: RunPlan,
+    cfg: DictConfig,
+    dist: DistEnv,
+    device: str,
+    max_wall_s: float | None,
+    hydra_output: Path | None,
+) -> Path:
     run_dir, checkpoint, ckpt_it = plan.run_dir, plan.checkpoint, plan.checkpoint_iteration
     status: dict[str, Any] = {}
     metrics: MetricsTable | None = None
@@ -354,11 +376,7 @@ def train(
         print_every=int(cfg.train.print_every),
         max_wall_s=max_wall_s,
     )
-    try:
-        return _learn(runner, cfg, dist, run_dir, checkpoint, ckpt_it, status, metrics)
-    finally:
-        if dist.world_size > 1 and torch.distributed.is_initialized():
-            torch.distributed.destroy_process_group()
+    return _learn(runner, cfg, dist, run_dir, checkpoint, ckpt_it, status, metrics)
 
 
 def _learn(

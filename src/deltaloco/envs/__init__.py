@@ -125,7 +125,7 @@ def make_env(
         spawn_height=float(robot.nominal_base_height) + float(e.spawn_clearance),
         nan_check_interval=int(e.nan_check_interval),
         debug=bool(e.debug),
-        cuda_graph=str(e.cuda_graph),
+        cuda_graph=e.cuda_graph,  # old run configs stored a bool
         cuda_graph_warmup=int(e.cuda_graph_warmup),
         cfg=container,
         device=device,

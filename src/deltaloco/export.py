@@ -1,0 +1,295 @@
+"""``python -m deltaloco.export <run dir | checkpoint> [--out DIR] [--opset N] [--force | --stamp] [--latency]``
+
+Exports the deterministic actor of a training run (terrain encoder, obs normaliser and map normalisation
+inside) as ``policy.onnx`` and ``policy.pt`` (TorchScript) with two raw inputs, ``proprio (B, 48)`` and
+``elevation_map (B, H, W, 3)``, output ``actions (B, 12)`` (action means), dynamic batch axis, and
+``policy.json`` (names, shapes, dtypes, joint order, ``q_des = q_nom + action_scale * a``, control rate,
+encoder, map, source checkpoint and commit). Both files are checked against the PyTorch actor
+(max abs error < 1e-5 on random realistic observations) before anything is written. ``--latency``
+reports batch-1 CPU latency (median / p99) of both and writes ``latency.json``. See docs/export.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shutil
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from deltaloco.deploy.onnx_export import DEFAULT_OPSET, INPUT_NAMES, OUTPUT_NAMES, export_onnx
+from deltaloco.deploy.parity import DEFAULT_TOLERANCE, ParityReport, check_parity
+from deltaloco.deploy.policy import DeployablePolicy, PolicySource, load_actor, resolve_source
+from deltaloco.deploy.torchscript_export import export_torchscript
+from deltaloco.provenance import device_name, git_commit, utc_now
+
+FILES = ("policy.onnx", "policy.pt", "policy.json")
+SIDECAR_VERSION = 1
+# docs/architecture.md: the canonical joint order (the robot config lists the asset's names in it).
+JOINT_ORDER = tuple(f"{leg}_{part}" for leg in ("FL", "FR", "RL", "RR") for part in ("hip", "thigh", "calf"))
+PROPRIO_LAYOUT = (
+    ("projected_gravity", 3, "1"),
+    ("base_ang_vel_b", 3, "rad/s"),
+    ("base_lin_vel_b", 3, "m/s"),
+    ("joint_pos_minus_q_nom", 12, "rad"),
+    ("joint_vel", 12, "rad/s"),
+    ("prev_q_des_minus_q_nom", 12, "rad"),
+    ("command_vx_vy_wz", 3, "m/s, m/s, rad/s"),
+)
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    out_dir: Path
+    onnx: Path
+    torchscript: Path
+    sidecar: Path
+    parity: ParityReport
+
+
+def encoder_option(cfg: DictConfig, run_dir: Path | None = None) -> str:
+    """Name of the ``conf/encoder`` option the run used: Hydra's recorded choice if the run kept
+    ``.hydra/hydra.yaml``, else the option whose composed config equals ``cfg.encoder``, else the class name."""
+    from deltaloco.config import compose, group_options
+
+    if run_dir is not None and (run_dir / ".hydra" / "hydra.yaml").is_file():
+        choice = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra.runtime.choices.get("encoder")
+        if choice:
+            return str(choice)
+    mine = OmegaConf.to_container(cfg.encoder, resolve=True)
+    for option in group_options("encoder"):  # six options, composed once each
+        if OmegaConf.to_container(compose([f"encoder={option}"]).encoder, resolve=True) == mine:
+            return option
+    return str(cfg.encoder._target_).rsplit(".", 1)[-1]
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _training_commit(run_dir: Path) -> str | None:
+    status = run_dir / "status.json"
+    if status.is_file():
+        try:
+            return json.loads(status.read_text()).get("commit")
+        except json.JSONDecodeError:
+            return None
+    return None
+
+
+def sidecar(
+    source: PolicySource,
+    *,
+    encoder: str,
+    opset: int,
+    torchscript_method: str,
+    parity: ParityReport,
+) -> dict[str, Any]:
+    """The ``policy.json`` content (see docs/export.md for every field)."""
+    cfg = source.cfg
+    rows, cols = int(cfg.map.rows), int(cfg.map.cols)
+    layout, start = [], 0
+    for name, size, unit in PROPRIO_LAYOUT:
+        layout.append({"name": name, "start": start, "size": size, "unit": unit})
+        start += size
+    robot = cfg.get("robot") or {}
+    return {
+        "format_version": SIDECAR_VERSION,
+        "inputs": [
+            {"name": INPUT_NAMES[0], "shape": ["batch", 48], "dtype": "float32", "layout": layout},
+            {
+                "name": INPUT_NAMES[1],
+                "shape": ["batch", rows, cols, 3],
+                "dtype": "float32",
+                "description": "terrain points (x, y, z) [m] in the base frame, un-normalised; row i at "
+                "x = -length_x/2 + i*length_x/(rows-1), column j at y = -length_y/2 + j*length_y/(cols-1)",
+            },
+        ],
+        "outputs": [{"name": OUTPUT_NAMES[0], "shape": ["batch", 12], "dtype": "float32"}],
+        "normalisation": "inside the graph: proprio by the trained obs normaliser; map x/1.25, y/0.75, "
+        "clamp(z, -0.8, 0.8)/0.6",
+        "joint_order": list(JOINT_ORDER),
+        "asset_joint_names": list(robot.get("joint_names", [])),
+        "action_scale": float(cfg.env.action_scale),
+        "action_clip": float(cfg.env.action_clip),
+        "q_nom": [float(q) for q in robot.get("q_nom", [])],
+        "q_des": "q_des = q_nom + action_scale * clip(actions, -action_clip, action_clip) [rad]",
+        "pd_gains": {
+            "kp": robot.get("kp"),
+            "kd": robot.get("kd"),
+            "torque_limit": robot.get("torque_limit"),
+        },
+        "control_rate_hz": round(1.0 / float(cfg.env.policy_dt), 6),
+        "encoder": {"name": encoder, "target": str(cfg.encoder._target_)},
+        "map": {
+            "rows": rows,
+            "cols": cols,
+            "length_x": float(cfg.map.length_x),
+            "length_y": float(cfg.map.length_y),
+            "rows_along": "base x (forward)",
+            "cols_along": "base y (left)",
+        },
+        "onnx_opset": opset,
+        "torchscript_method": torchscript_method,
+        "parity": parity.as_dict(),
+        "source": {
+            "run_dir": str(source.run_dir),
+            "checkpoint": str(source.checkpoint),
+            "iteration": source.iteration,
+            "checkpoint_sha256": _sha256(source.checkpoint),
+            "training_commit": _training_commit(source.run_dir),
+            "export_commit": git_commit(),
+        },
+        "exported": utc_now(),
+    }
+
+
+def _target_dir(out: Path, *, force: bool, stamp: bool) -> Path:
+    if not (out.exists() and any(out.iterdir())):
+        return out
+    if stamp:
+        return out.with_name(f"{out.name}-{time.strftime('%Y%m%dT%H%M%S')}")
+    if force:
+        return out
+    raise FileExistsError(
+        f"{out} already holds an export; pass --force to overwrite it or --stamp to write a new "
+        f"time-stamped folder beside it"
+    )
+
+
+def export_policy(
+    path: str | Path,
+    *,
+    out: str | Path | None = None,
+    opset: int = DEFAULT_OPSET,
+    force: bool = False,
+    stamp: bool = False,
+    batch_sizes: Sequence[int] = (1, 16),
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> ExportResult:
+    """Export the run / checkpoint at ``path`` into ``out`` (default ``<run dir>/export``).
+
+    The files are written to a temporary folder, checked for parity, and only then moved into place, so
+    a failed export leaves nothing behind.
+
+    Raises:
+        FileExistsError: ``out`` holds files and neither ``force`` nor ``stamp`` is set.
+        RuntimeError: parity above ``tolerance`` (the message holds the report).
+    """
+    source = resolve_source(path)
+    target = _target_dir(
+        Path(out) if out is not None else source.run_dir / "export", force=force, stamp=stamp
+    )
+    actor = load_actor(source)
+    policy = DeployablePolicy.from_actor(actor)
+    encoder = encoder_option(source.cfg, source.run_dir)
+    with tempfile.TemporaryDirectory(prefix="deltaloco-export-") as tmp:
+        staging = Path(tmp)
+        onnx_path = export_onnx(policy, staging / FILES[0], opset=opset)
+        ts_path, method = export_torchscript(policy, staging / FILES[1])
+        report = check_parity(
+            actor, onnx_path=onnx_path, torchscript_path=ts_path, batch_sizes=batch_sizes, tolerance=tolerance
+        )
+        if not report.passed:
+            raise RuntimeError(
+                "exported policy does not match the PyTorch actor:\n" + "\n".join(report.lines())
+            )
+        meta = sidecar(source, encoder=encoder, opset=opset, torchscript_method=method, parity=report)
+        (staging / FILES[2]).write_text(json.dumps(meta, indent=2) + "\n")
+        target.mkdir(parents=True, exist_ok=True)
+        for name in FILES:
+            shutil.copyfile(staging / name, target / name)
+    return ExportResult(target, target / FILES[0], target / FILES[1], target / FILES[2], report)
+
+
+def run_latency(export_dir: Path, *, runs: int, warmup: int, threads: int) -> dict[str, Any]:
+    """Batch-1 CPU latency of the export in ``export_dir``; writes and returns ``latency.json``'s content."""
+    from deltaloco.deploy.latency import measure_latency
+
+    meta = json.loads((export_dir / FILES[2]).read_text())
+    m = meta["map"]
+    stats = measure_latency(
+        onnx_path=export_dir / FILES[0],
+        torchscript_path=export_dir / FILES[1],
+        rows=m["rows"],
+        cols=m["cols"],
+        length_x=m["length_x"],
+        length_y=m["length_y"],
+        runs=runs,
+        warmup=warmup,
+        threads=threads,
+    )
+    result = {
+        "batch": 1,
+        "encoder": meta["encoder"]["name"],
+        "map": f"{m['rows']}x{m['cols']}",
+        "backends": stats,
+        "device": device_name("cpu"),
+        "commit": git_commit(),
+        "date": utc_now(),
+    }
+    (export_dir / "latency.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def _print_latency(result: Mapping[str, Any]) -> None:
+    print(f"CPU latency, batch 1, {result['encoder']} {result['map']} on {result['device']}:")
+    for backend, s in result["backends"].items():
+        print(
+            f"  {backend:12s} median {s['median_ms']:.3f} ms  p99 {s['p99_ms']:.3f} ms  "
+            f"(mean {s['mean_ms']:.3f}, {s['runs']} runs, {s['threads']} thread(s))"
+        )
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m deltaloco.export", description=__doc__.split("\n\n")[1])
+    ap.add_argument("source", help="run directory (latest checkpoint) or a checkpoints/model_<it>.pt file")
+    ap.add_argument("--out", default=None, help="output folder (default <run dir>/export)")
+    ap.add_argument("--opset", type=int, default=DEFAULT_OPSET, help="ONNX opset, 16..20 (default 17)")
+    group = ap.add_mutually_exclusive_group()
+    group.add_argument("--force", action="store_true", help="overwrite an existing export")
+    group.add_argument("--stamp", action="store_true", help="if the folder exists, write <out>-<stamp>/")
+    ap.add_argument("--latency", action="store_true", help="also time batch-1 CPU inference (benchmark)")
+    ap.add_argument("--runs", type=int, default=1000, help="timed inferences per backend (--latency)")
+    ap.add_argument("--warmup", type=int, default=50, help="untimed inferences first (--latency)")
+    ap.add_argument("--threads", type=int, default=1, help="CPU threads per backend (--latency)")
+    args = ap.parse_args(list(argv) if argv is not None else None)
+
+    try:
+        source = resolve_source(args.source)
+    except FileNotFoundError as err:
+        raise SystemExit(f"[deltaloco.export] {err}") from None
+    out = Path(args.out) if args.out else source.run_dir / "export"
+    existing = out.exists() and all((out / f).is_file() for f in FILES)
+    if args.latency and existing and not (args.force or args.stamp):
+        print(f"[deltaloco.export] {out} already holds an export; timing it as it is (not re-exported)")
+        export_dir = out
+    else:
+        try:
+            result = export_policy(args.source, out=out, opset=args.opset, force=args.force, stamp=args.stamp)
+        except (FileExistsError, ValueError) as err:
+            raise SystemExit(f"[deltaloco.export] {err}") from None
+        export_dir = result.out_dir
+        print(f"[deltaloco.export] {source.checkpoint} -> {export_dir}")
+        for name in FILES:
+            print(f"  {export_dir / name}")
+        print("parity with the PyTorch actor (random realistic observations):")
+        for line in result.parity.lines():
+            print(f"  {line}")
+    if args.latency:
+        _print_latency(run_latency(export_dir, runs=args.runs, warmup=args.warmup, threads=args.threads))
+
+
+if __name__ == "__main__":
+    main()

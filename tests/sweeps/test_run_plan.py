@@ -1,0 +1,115 @@
+"""train.if_exists=skip_or_resume decisions (disk only, no training) and the torchrun device rules."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+import pytest
+from omegaconf import OmegaConf
+
+from deltaloco.config import compose
+from deltaloco.rl.logging import write_status
+from deltaloco.train import DistEnv, RunConflict, config_diff, learner_device, train
+from deltaloco.train import plan_run as _plan_run
+
+CHOICES = {"encoder": "mlp"}
+
+
+def plan_run(cfg):
+    return _plan_run(cfg, CHOICES)
+
+
+def _cfg(tmp_path, *extra):
+    return compose(["encoder=mlp", f"train.runs_dir={tmp_path}", "train.if_exists=skip_or_resume", *extra])
+
+
+def _fake_run(tmp_path, cfg, *, state, checkpoints=(), **status):
+    """A run directory as deltaloco.train leaves it (config, status, checkpoint files)."""
+    run = tmp_path / "mlp-26x16-standard-s0"
+    (run / "checkpoints").mkdir(parents=True)
+    OmegaConf.save(cfg, run / "config.yaml", resolve=True)
+    (run / "metrics.csv").write_text("iteration\n0\n")
+    for it in checkpoints:
+        (run / "checkpoints" / f"model_{it}.pt").write_bytes(b"")
+    write_status(run / "status.json", {"state": state, "iteration": 3, **status})
+    return run
+
+
+def test_new_mode_keeps_the_unique_suffix(tmp_path):
+    cfg = compose(["encoder=mlp", f"train.runs_dir={tmp_path}"])
+    assert cfg.train.if_exists == "new"
+    _fake_run(tmp_path, cfg, state="finished")
+    plan = plan_run(cfg)
+    assert (plan.action, plan.run_dir.name) == ("new", "mlp-26x16-standard-s0-1")
+
+
+def test_skip_resume_restart_and_new(tmp_path):
+    cfg = _cfg(tmp_path)
+    assert plan_run(cfg).action == "new" and not any(tmp_path.iterdir())
+    run = _fake_run(tmp_path, cfg, state="stopped", checkpoints=(0, 2, 10))
+    plan = plan_run(cfg)
+    assert (plan.action, plan.run_dir, plan.checkpoint_iteration) == ("resume", run, 10)
+    assert plan.checkpoint == run / "checkpoints" / "model_10.pt"
+    write_status(run / "status.json", {"state": "finished", "iteration": 10})
+    assert plan_run(cfg).action == "skip"
+    # a crash before the first checkpoint leaves nothing to resume: it starts over in place
+    for p in (run / "checkpoints").iterdir():
+        p.unlink()
+    write_status(run / "status.json", {"state": "running", "iteration": -1})
+    assert plan_run(cfg).action == "restart"
+
+
+def test_invocation_keys_do_not_make_a_different_run(tmp_path):
+    cfg = _cfg(tmp_path)
+    same = _cfg(tmp_path, "train.max_wall_s=60", "device=cpu", "train.print_every=10", "train.if_exists=new")
+    assert config_diff(cfg, same) == []
+    other = _cfg(tmp_path, "train.max_iterations=7", "train.runner.algorithm.gamma=0.9")
+    assert config_diff(cfg, other) == [
+        "train.max_iterations: 30000 -> 7",
+        "train.runner.algorithm.gamma: 0.99 -> 0.9",
+    ]
+
+
+def test_conflicts_are_refused_never_overwritten(tmp_path):
+    cfg = _cfg(tmp_path)
+    run = _fake_run(tmp_path, cfg, state="finished", checkpoints=(3,))
+    # same name, different experiment (e.g. an extra swept key that is not in the run name)
+    with pytest.raises(RunConflict, match=r"different config \(train.runner.algorithm.gamma: 0.99 -> 0.9\)"):
+        plan_run(_cfg(tmp_path, "train.runner.algorithm.gamma=0.9"))
+    # an unfinished run whose trainer is alive in another process of this host
+    write_status(run / "status.json", {"state": "running", "pid": os.getppid(), "host": socket.gethostname()})
+    with pytest.raises(RunConflict, match="being trained by process"):
+        plan_run(cfg)
+    # a directory of that name that is not a run
+    (run / "config.yaml").unlink()
+    with pytest.raises(RunConflict, match="not a run directory"):
+        plan_run(cfg)
+    with pytest.raises(ValueError, match="valid: new, skip_or_resume"):
+        plan_run(_cfg(tmp_path, "train.if_exists=overwrite"))
+
+
+def test_learner_device_under_torchrun():
+    one = DistEnv()
+    assert learner_device("cpu", one) == "cpu"
+    two = DistEnv(world_size=2, rank=1, local_rank=1)
+    assert learner_device("auto", two, cuda_devices=2) == "cuda:1"
+    assert learner_device("cuda", two, cuda_devices=2) == "cuda:1"
+    with pytest.raises(ValueError, match="valid: auto, cuda or cuda:1"):
+        learner_device("cuda:0", two, cuda_devices=2)
+    with pytest.raises(RuntimeError, match="only 1 CUDA device"):
+        learner_device("auto", two, cuda_devices=1)
+    with pytest.raises(RuntimeError, match="needs CUDA.*nccl"):
+        learner_device("cpu", two, cuda_devices=0)
+
+
+def test_multi_process_on_the_cpu_fails_clearly_before_writing(tmp_path, monkeypatch):
+    if learner_device("auto", DistEnv()) != "cpu":
+        pytest.skip("this machine has CUDA")
+    for key, value in {"WORLD_SIZE": "2", "RANK": "0", "LOCAL_RANK": "0"}.items():
+        monkeypatch.setenv(key, value)
+    with pytest.raises(
+        RuntimeError, match="needs CUDA: rsl-rl joins the process group with the nccl backend"
+    ):
+        train(_cfg(tmp_path))
+    assert not any(tmp_path.iterdir())
