@@ -4,7 +4,8 @@
 resume: null   # path of an unfinished run directory to continue from its latest checkpoint
 
 train:
-  max_iterations: 30000       # paper: 30,000 PPO iterations
+  # paper: 30,000 PPO iterations; on a CPU-only machine 100 (a small real run, minutes)
+  max_iterations: ${by_device:${device},30000,100}
   runs_dir: runs              # run directories go to <runs_dir>/<name>/
   run_name: null              # null -> <encoder>-<map.tag>-<curriculum.name>-s<seed> (unique suffix if taken)
   if_exists: new              # run dir taken: new = unique -<k> suffix; skip_or_resume = skip finished, resume unfinished (sweeps, docs/sweeps.md)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 _REPO_CONF = Path(__file__).resolve().parents[2] / "conf"
 
@@ -34,6 +34,16 @@ def compose(overrides: Sequence[str] = (), config_name: str = "config") -> DictC
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         return hydra_compose(config_name=config_name, overrides=list(overrides))
+
+
+def _by_device(device: str, cuda_value, cpu_value):  # noqa: ANN001, ANN202 - any config value
+    """``${by_device:${device},A,B}``: ``A`` where ``device`` resolves to cuda, else ``B`` (device-dependent
+    defaults such as the iteration budget, fixed when the config is resolved and saved with a run)."""
+    return cuda_value if resolve_device(str(device)).startswith("cuda") else cpu_value
+
+
+if not OmegaConf.has_resolver("by_device"):
+    OmegaConf.register_new_resolver("by_device", _by_device)
 
 
 def resolve_device(device: str) -> str:

@@ -25,6 +25,9 @@ def test_tables_from_a_real_smoke_run(tmp_path):
         "train.max_iterations=3",
         "train.runner.save_interval=10",  # iteration 1 neither evaluates nor checkpoints: it is timed
         f"train.runs_dir={runs}",
+        # a small terrain keeps the physics build short; the run is still a real one
+        "terrain.grid.stages=[1,10]",
+        "terrain.resolution=0.05",
         f"hydra.run.dir={tmp_path / 'hydra'}",
     ]
     subprocess.run(cmd, check=True, capture_output=True, timeout=600)

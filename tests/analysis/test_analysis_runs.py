@@ -41,7 +41,7 @@ def test_missing_or_empty_runs_dir(tmp_path):
 def test_unfinished_and_unreadable_runs_are_skipped(tmp_path):
     root = tmp_path / "runs"
     make_run(root, "done", encoder="mlp", metrics=metrics_frame([0.5]))
-    make_run(root, "busy", encoder="mlp", metrics=metrics_frame([0.5]), state="running")
+    make_run(root, "busy", encoder="mlp", seed=1, metrics=metrics_frame([0.5]), state="running")
     bad = make_run(root, "bad", encoder="mlp", metrics=metrics_frame([0.5]))
     pd.DataFrame({"iteration": [1]}).to_csv(bad / "metrics.csv", index=False)
     rs = load_runs(root)
@@ -73,3 +73,14 @@ def test_latest_evals_prefers_last_checkpoint_then_newest_file():
         }
     )
     assert latest_evals(ev)["success_rate"].tolist() == [0.3]
+
+
+def test_duplicate_seeds_keep_the_longer_run(tmp_path, capsys):
+    # e.g. `--runs runs` over the main sweep and the (short) efficiency sweep: one seed, not two
+    short = make_run(tmp_path / "efficiency", "delta-s0", encoder="delta", metrics=metrics_frame([0.5]))
+    long = make_run(tmp_path / "main", "delta-s0", encoder="delta", metrics=metrics_frame([0.5, 0.9, 0.95]))
+    make_run(tmp_path / "main", "delta-s1", encoder="delta", seed=1, metrics=metrics_frame([0.5]))
+    runset = load_runs(tmp_path)
+    assert sorted(r.path for r in runset.runs) == sorted([long, tmp_path / "main" / "delta-s1"])
+    assert [p for p, why in runset.skipped if "duplicate" in why] == [short]
+    assert "duplicate" in capsys.readouterr().err

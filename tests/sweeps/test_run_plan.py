@@ -66,7 +66,7 @@ def test_invocation_keys_do_not_make_a_different_run(tmp_path):
     assert config_diff(cfg, same) == []
     other = _cfg(tmp_path, "train.max_iterations=7", "train.runner.algorithm.gamma=0.9")
     assert config_diff(cfg, other) == [
-        "train.max_iterations: 30000 -> 7",
+        f"train.max_iterations: {cfg.train.max_iterations} -> 7",
         "train.runner.algorithm.gamma: 0.99 -> 0.9",
     ]
 

@@ -27,7 +27,7 @@ def _states(runs):
 
 
 @pytest.mark.slow
-def test_sweep_resumes_cut_off_runs_and_skips_finished_ones(tmp_path, capfd):
+def test_sweep_resumes_cut_off_runs_and_skips_finished_ones(tmp_path):
     runs = tmp_path / "runs"
     args = ["main", "--seeds", "2", *TINY, f"train.runs_dir={runs}"]
     assert _states(runs) == ["new", "new"]
@@ -49,8 +49,8 @@ def test_sweep_resumes_cut_off_runs_and_skips_finished_ones(tmp_path, capfd):
     assert _states(runs) == ["done", "done"]
     # 3) once more, as the documented train command without -m (the sweep sets hydra.mode): nothing runs
     before = {n: (runs / n / "metrics.csv").stat().st_mtime_ns for n in names}
-    capfd.readouterr()
-    cmd = [sys.executable, "-m", "deltaloco.train", "+sweep=main", "seed=0,1", *TINY, f"train.runs_dir={runs}"]
+    train = [sys.executable, "-m", "deltaloco.train"]
+    cmd = [*train, "+sweep=main", "seed=0,1", *TINY, f"train.runs_dir={runs}"]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=300).stdout
     assert out.count("[deltaloco.train] skip") == 2
     assert {n: (runs / n / "metrics.csv").stat().st_mtime_ns for n in names} == before

@@ -329,4 +329,26 @@ def load_runs(root: Path, *, include_unfinished: bool = False) -> RunSet:
             out.skipped.append((d, f"state is {run.state!r}, not 'finished' (use --include-unfinished)"))
             continue
         out.runs.append(run)
+    _drop_duplicate_seeds(out)
     return out
+
+
+def _drop_duplicate_seeds(runset: RunSet) -> None:
+    """Two runs with the same (encoder, map, curriculum, seed) would count as two seeds of one cell (e.g.
+    ``--runs runs`` over both the main and the efficiency sweep): keep a finished one over an unfinished
+    one, then the longest (most logged iterations; the later path on a tie), and list the others as
+    skipped, with a warning."""
+    groups: dict[tuple, list[Run]] = {}
+    for run in runset.runs:
+        groups.setdefault((run.encoder, run.map_tag, run.curriculum, run.seed), []).append(run)
+    keep: list[Run] = []
+    for key, runs in groups.items():
+        runs = sorted(runs, key=lambda r: (r.state == "finished", len(r.metrics), str(r.path)))
+        keep.append(runs[-1])
+        for dup in runs[:-1]:
+            reason = (
+                f"duplicate of {runs[-1].path} (same encoder/map/curriculum/seed {key}); kept the longer run"
+            )
+            runset.skipped.append((dup.path, reason))
+            print(f"deltaloco.tables: skipping {dup.path}: {reason}", file=sys.stderr)
+    runset.runs = [r for r in runset.runs if any(r is k for k in keep)]
