@@ -53,6 +53,32 @@ def _time_env(env, args: argparse.Namespace, device: str, *, physics: bool) -> d
     return out
 
 
+def _write(rows: list[dict], args: argparse.Namespace, device: str, commit: str) -> None:
+    """Write env.json / env.md (after every setting, so a run cut short keeps what it measured)."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "env.json").write_text(json.dumps(rows, indent=2) + "\n")
+    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [
+        "# Environment throughput",
+        "",
+        f"Card: {device_name(device)} ({device}); commit {commit}; {date}.",
+        f"Random actions in [-1, 1], resets included, {args.steps} timed policy steps (4 substeps each) "
+        f"after {args.warmup} warm-up steps. `physics only`: the same number of 4-substep physics steps "
+        "without observations, rewards, curriculum or resets (eager; where the rest of the time goes).",
+        "",
+        "| map | num_envs | cuda_graph | env-steps/s | physics only (env-steps/s) |",
+        "|---|---:|---|---:|---:|",
+        *[
+            f"| {r['map']} | {r['num_envs']} | {r['cuda_graph']} | {_fmt(r['env_steps_per_s'])} | "
+            f"{_fmt(r.get('physics_steps_per_s'))} |" + (f" {r['error']} |" if r.get("error") else "")
+            for r in rows
+        ],
+        "",
+    ]
+    (out / "env.md").write_text("\n".join(lines))
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m deltaloco.bench env", description=__doc__)
     ap.add_argument("--device", default="auto", help="cuda, cpu or auto")
@@ -107,25 +133,5 @@ def main(argv: Sequence[str] | None = None) -> None:
                     + (f"{rate:,.0f} env-steps/s" if rate else row["error"]),
                     flush=True,
                 )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "env.json").write_text(json.dumps(rows, indent=2) + "\n")
-    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    lines = [
-        "# Environment throughput",
-        "",
-        f"Card: {device_name(device)} ({device}); commit {commit}; {date}.",
-        f"Random actions in [-1, 1], resets included, {args.steps} timed policy steps (4 substeps each) "
-        f"after {args.warmup} warm-up steps. `physics only`: the same number of 4-substep physics steps "
-        "without observations, rewards, curriculum or resets (eager; where the rest of the time goes).",
-        "",
-        "| map | num_envs | cuda_graph | env-steps/s | physics only (env-steps/s) |",
-        "|---|---:|---|---:|---:|",
-        *[
-            f"| {r['map']} | {r['num_envs']} | {r['cuda_graph']} | {_fmt(r['env_steps_per_s'])} | "
-            f"{_fmt(r.get('physics_steps_per_s'))} |" + (f" {r['error']} |" if r.get("error") else "")
-            for r in rows
-        ],
-        "",
-    ]
-    (out / "env.md").write_text("\n".join(lines))
+                _write(rows, args, device, commit)
+    _write(rows, args, device, commit)
