@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -9,6 +10,7 @@ import sys
 import pytest
 
 from deltaloco import tables as cli
+from deltaloco.analysis import run_summary
 from deltaloco.analysis.runs import load_runs
 from deltaloco.analysis.settings import build_settings
 from deltaloco.analysis.tables import build_efficiency, build_sim
@@ -45,3 +47,15 @@ def test_tables_from_a_real_smoke_run(tmp_path):
     out = tmp_path / "out"
     assert cli.main(["--runs", str(runs), "--out", str(out)]) == 0
     assert run.name in (out / "README.md").read_text()
+    # publishing the run: summary.json + learning curve from the run dir alone, never overwritten
+    pub = tmp_path / "published"
+    assert run_summary.main([str(run.path), "--out", str(pub), "--command", "train=smoke"]) == 0
+    summary = json.loads((pub / "summary.json").read_text())
+    assert summary["iterations"] == 3 and summary["env_steps"] > 0 and summary["command"] == "train=smoke"
+    assert set(summary["final_stage"]) == set(run_set_terrains(run))
+    assert (pub / "learning_curve.png").stat().st_size > 0
+    assert run_summary.main([str(run.path), "--out", str(pub)]) == 2
+
+
+def run_set_terrains(run):
+    return [c.split("/", 2)[2] for c in run.metrics.columns if c.startswith("curriculum/stage/")]

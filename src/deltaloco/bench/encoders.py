@@ -152,6 +152,13 @@ def run(
                     "chunk": chunk,
                 }
             )
+            _write(rows, out=out, card=card, commit=commit, batch=batch)
+    print(f"wrote {out / 'encoders.md'} and {out / 'encoders.json'}", flush=True)
+    return rows
+
+
+def _write(rows: list[dict], *, out: Path, card: str, commit: str, batch: int) -> None:
+    """(Re)write both files after every measurement, so a run cut short keeps what it measured."""
     base = {r["map"]: r["samples_per_s"] for r in rows if r["encoder"] == BASELINE}
     for r in rows:
         r["ratio_to_ame"] = r["samples_per_s"] / base[r["map"]] if r["map"] in base else None
@@ -161,8 +168,6 @@ def run(
         render_markdown(rows, device=card, commit=commit, date=date, batch=batch)
     )
     (out / "encoders.json").write_text(json.dumps(rows, indent=1) + "\n")
-    print(f"wrote {out / 'encoders.md'} and {out / 'encoders.json'}", flush=True)
-    return rows
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -1,0 +1,122 @@
+"""``python -m deltaloco.analysis.run_summary <run dir> --out results/runs/<name>``: publish one run.
+
+Writes, from the run directory alone (nothing is typed in): ``summary.json`` (iterations, env steps, wall
+time, card, commit, final mean stage and success rate per terrain), a copy of ``metrics.csv`` and
+``config.yaml``, and ``learning_curve.png`` (mean curriculum stage and success EMA per terrain vs
+iterations and vs env steps). Refuses to overwrite an existing summary unless ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from deltaloco.analysis.runs import load_metrics
+
+
+def _terrains(metrics: pd.DataFrame) -> list[str]:
+    return [c.split("/", 2)[2] for c in metrics.columns if c.startswith("curriculum/stage/")]
+
+
+def _last(metrics: pd.DataFrame, column: str) -> float | None:
+    if column not in metrics:
+        return None
+    values = pd.to_numeric(metrics[column], errors="coerce").dropna()
+    return None if values.empty else float(values.iloc[-1])
+
+
+def summarise(run_dir: Path) -> dict:
+    """The ``summary.json`` content of ``run_dir`` (see the module docstring)."""
+    metrics = load_metrics(run_dir / "metrics.csv")
+    status = json.loads((run_dir / "status.json").read_text()) if (run_dir / "status.json").is_file() else {}
+    terrains = _terrains(metrics)
+    evals = [c for c in metrics.columns if c.startswith("eval_sr/")]
+    wall = float(pd.to_numeric(metrics["time_iter_s"], errors="coerce").fillna(0.0).sum())
+    if "time_eval_s" in metrics:
+        wall += float(pd.to_numeric(metrics["time_eval_s"], errors="coerce").fillna(0.0).sum())
+    return {
+        "run": run_dir.name,
+        "state": status.get("state"),
+        "iterations": int(metrics["iteration"].max()) + 1,
+        "env_steps": int(pd.to_numeric(metrics["env_steps"]).max()),
+        "wall_time_s": round(wall, 1),
+        "card": status.get("device_name"),
+        "device": status.get("device"),
+        "commit": status.get("commit"),
+        "started": status.get("started"),
+        "updated": status.get("updated"),
+        "final_mean_stage": _last(metrics, "curriculum/mean_stage"),
+        "final_stage": {t: _last(metrics, f"curriculum/stage/{t}") for t in terrains},
+        "final_success_ema": {t: _last(metrics, f"curriculum/success_ema/{t}") for t in terrains},
+        "final_eval_sr": {c.split("/", 1)[1]: _last(metrics, c) for c in evals} or None,
+    }
+
+
+def learning_curve(metrics: pd.DataFrame, out: Path, *, title: str) -> Path:
+    """Mean stage and success EMA per terrain vs iterations (left) and env steps (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    terrains = _terrains(metrics)
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharey="row")
+    for col, x_key, x_label in ((0, "iteration", "iteration"), (1, "env_steps", "env steps")):
+        x = pd.to_numeric(metrics[x_key])
+        for t in terrains:
+            axes[0, col].plot(x, metrics[f"curriculum/stage/{t}"], label=t)
+            if f"curriculum/success_ema/{t}" in metrics:
+                axes[1, col].plot(x, metrics[f"curriculum/success_ema/{t}"], label=t)
+        axes[0, col].plot(x, metrics["curriculum/mean_stage"], "k--", lw=2, label="mean")
+        axes[1, col].set_xlabel(x_label)
+    axes[0, 0].set_ylabel("curriculum stage (1..10)")
+    axes[1, 0].set_ylabel("success rate (EMA over episodes)")
+    axes[0, 1].legend(loc="upper left", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m deltaloco.analysis.run_summary", description=__doc__)
+    ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--out", type=Path, required=True, help="e.g. results/runs/<name>")
+    ap.add_argument("--command", help="the command that produced the run, recorded in summary.json")
+    ap.add_argument("--force", action="store_true", help="replace an existing summary in --out")
+    args = ap.parse_args(argv)
+    run_dir: Path = args.run_dir
+    if not (run_dir / "metrics.csv").is_file():
+        print(f"run_summary: {run_dir} is not a run directory (no metrics.csv)", file=sys.stderr)
+        return 2
+    if (args.out / "summary.json").exists() and not args.force:
+        print(f"run_summary: {args.out}/summary.json exists; pass --force to replace it", file=sys.stderr)
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = summarise(run_dir)
+    if args.command:
+        summary["command"] = args.command
+    for name in ("metrics.csv", "config.yaml", "status.json"):
+        if (run_dir / name).is_file():
+            shutil.copyfile(run_dir / name, args.out / name)
+    metrics = load_metrics(run_dir / "metrics.csv")
+    title = f"{summary['run']} on {summary['card']} (commit {str(summary['commit'])[:10]})"
+    learning_curve(metrics, args.out / "learning_curve.png", title=title)
+    text = json.dumps(
+        summary, indent=2, default=lambda v: None if isinstance(v, float) and math.isnan(v) else v
+    )
+    (args.out / "summary.json").write_text(text + "\n")
+    print(f"run_summary: wrote {args.out}/summary.json, metrics.csv, learning_curve.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# How results/ numbers from the GPU machine are produced (see ../shared/gpu/README.md for the stack).
+# Runs on the GPU machine from the repo root, after `bash .gpu-b/install.sh`:
+#   bash tools/gpu/session.sh first  <commit> <train_seconds>   # benches + a new DELTA 26x16 run
+#   bash tools/gpu/session.sh resume <commit> <train_seconds>   # continue that run
+# Everything worth keeping is copied under $OUT (bench/ and run/).
+set -uo pipefail
+mode=$1 commit=$2 train_s=$3
+export PYTHONPATH=$PWD/src:/tmp/gpu-site WARP_CACHE_PATH=$PWD/.warp-cache DELTALOCO_COMMIT=$commit
+export PYTHONUNBUFFERED=1
+out=${OUT:-/tmp/out}
+mkdir -p "$out/bench" "$out/run"
+run=runs/gpu/delta-26x16-standard-s0
+if [[ $mode == first ]]; then
+  nvidia-smi -L
+  timeout 170 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 --out "$out/bench" 2>&1 \
+    | grep -v "^Module" | tail -40
+  timeout 200 python -m deltaloco.bench env --device cuda --num-envs 1024 4096 8192 --map 41x25 --steps 100 \
+    --warmup 10 --cuda-graph off step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -20
+  # train with the fastest env.cuda_graph mode that worked at 4096 envs (off if none was measured)
+  graph=$(python - "$out/bench/env.json" <<'PY'
+import json, sys
+try:
+    rows = [r for r in json.load(open(sys.argv[1])) if r["num_envs"] == 4096 and r.get("env_steps_per_s")]
+except OSError:
+    rows = []
+print(max(rows, key=lambda r: r["env_steps_per_s"])["cuda_graph"] if rows else "off")
+PY
+)
+  echo "training with env.cuda_graph=$graph"
+  python -m deltaloco.train encoder=delta map=std env.cuda_graph="$graph" train.runs_dir=runs/gpu \
+    train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 2>&1 \
+    | grep -v "^Module"
+else
+  python -m deltaloco.train resume=$run train.max_wall_s="$train_s" 2>&1 | grep -v "^Module"
+fi
+for f in metrics.csv status.json config.yaml; do cp "$run/$f" "$out/run/" 2>/dev/null; done
+ls -t "$run"/checkpoints/*.pt 2>/dev/null | head -1 | xargs -r -I{} cp {} "$out/run/"
+ls -la "$out"/*
