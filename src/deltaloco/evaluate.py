@@ -24,21 +24,11 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from deltaloco.analysis.runs import EVALS_OPTIONAL, EVALS_REQUIRED
 from deltaloco.config import conf_dir, resolve_device
 
-EVAL_COLUMNS = (
-    "suite",
-    "item",
-    "eval_seed",
-    "episodes",
-    "success_rate",
-    "checkpoint_iteration",
-    "mean_progress",
-    "gt_steppable_ratio_mean",
-    "gt_steppable_ratio_std",
-    "ft_attention_ratio_mean",
-    "ft_attention_ratio_std",
-)
+# The evals CSV schema belongs to the tables (deltaloco.analysis.runs); written in this order.
+EVAL_COLUMNS = EVALS_REQUIRED + EVALS_OPTIONAL
 
 
 def load_eval_config(overrides: Sequence[str] = ()) -> DictConfig:

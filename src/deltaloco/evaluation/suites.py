@@ -10,6 +10,7 @@ the longest time limit and the course commands.
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -161,16 +162,17 @@ class CourseRule:
         return ((self.max_x - self.spawn_x) / (self.finish_x - self.spawn_x)).clamp(0.0, 1.0)
 
 
-class _Suite:
+class _Suite(abc.ABC):
     """Shared batch loop: for each seed, the episodes of :meth:`items` run in parallel batches."""
 
     name = ""
     env_key = "grid"
 
+    @abc.abstractmethod
     def items(self, ctx: EvalContext) -> list[str]:
-        raise NotImplementedError
+        """The names evaluated by this suite (terrain types or course names)."""
 
-    def prepare(self, ctx: EvalContext) -> None:
+    def prepare(self, ctx: EvalContext) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Register what the shared env needs (before any env is built)."""
 
     def build_env(self, ctx: EvalContext) -> Any:
@@ -179,10 +181,11 @@ class _Suite:
     def max_steps(self, env: Any, items: list[str]) -> int:
         return int(env.max_episode_length)
 
+    @abc.abstractmethod
     def run_batch(
         self, ctx: EvalContext, env: Any, items: list[str], item_of_env: torch.Tensor, on_step: Callable
     ) -> tuple[EpisodeResults, dict]:
-        raise NotImplementedError
+        """Run one batch of first episodes; returns their results and suite-specific extras."""
 
     def run(self, ctx: EvalContext) -> list[dict]:
         items = self.items(ctx)
