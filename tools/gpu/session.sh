@@ -2,6 +2,7 @@
 # How results/ numbers from the GPU machine are produced (see ../shared/gpu/README.md for the stack).
 # Runs on the GPU machine from the repo root, after `bash .gpu-b/install.sh`:
 #   bash tools/gpu/session.sh first  <commit> <train_seconds>   # benches + a new DELTA 26x16 run
+#   bash tools/gpu/session.sh bench  <commit> 0                 # benches only
 #   bash tools/gpu/session.sh resume <commit> <train_seconds>   # continue that run
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 set -uo pipefail
@@ -11,7 +12,7 @@ export PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
 mkdir -p "$out/bench" "$out/run"
 run=runs/gpu/delta-26x16-standard-s0
-if [[ $mode == first ]]; then
+if [[ $mode == first || $mode == bench ]]; then
   nvidia-smi -L
   timeout 170 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 --out "$out/bench" 2>&1 \
     | grep -v "^Module" | tail -40
@@ -27,6 +28,7 @@ except OSError:
 print(max(rows, key=lambda r: r["env_steps_per_s"])["cuda_graph"] if rows else "off")
 PY
 )
+  [[ $mode == bench ]] && { ls -la "$out"/*; exit 0; }
   echo "training with env.cuda_graph=$graph"
   python -m deltaloco.train encoder=delta map=std env.cuda_graph="$graph" train.runs_dir=runs/gpu \
     train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 2>&1 \
