@@ -76,3 +76,33 @@ def test_nan_observation_raises_named_error(env):
         from deltaloco.envs import check_finite
 
         check_finite(env._obs, env.num_cells)
+
+
+def _state_tensors(env):
+    """Every tensor the env, its managers and its curriculum keep between steps, by dotted name."""
+    owners = {
+        "env": env,
+        "curriculum": env.curriculum,
+        "sampler": env.curriculum.sampler,
+        "rewards": env.rewards,
+        "terminations": env.terminations,
+        "commands": env.command_sampler,
+        "map_noise": env.map_noise,
+    }
+    return {
+        f"{o}.{k}": v
+        for o, obj in owners.items()
+        if obj is not None
+        for k, v in vars(obj).items()
+        if isinstance(v, torch.Tensor) and not (o == "env" and k in type(env)._REASSIGNED)
+    }
+
+
+def test_step_updates_state_in_place(env):
+    # The whole-step CUDA graph (env.cuda_graph=step) replays fixed addresses: every state tensor must
+    # be updated in place through steps, episode ends and resets, or replays would read stale state.
+    before = {k: v.data_ptr() for k, v in _state_tensors(env).items()}
+    for _ in range(EPISODE_STEPS + 3):  # crosses a time-out, a curriculum update and a reset
+        env.step(torch.randn(2, 12))
+    after = {k: v.data_ptr() for k, v in _state_tensors(env).items()}
+    assert after == before, sorted(k for k in before if after.get(k) != before[k])

@@ -84,11 +84,12 @@ class AdaptiveTerrainSampler:
         n = episodes.to(self.success_ema.dtype)
         rate = successes.to(n.dtype) / n.clamp(min=1.0)
         keep = torch.pow(1.0 - self.ema_alpha, n)
-        self.success_ema = keep * self.success_ema + (1.0 - keep) * rate
+        # In place: the env's whole-step CUDA graph keeps the addresses of every state tensor.
+        self.success_ema.copy_(keep * self.success_ema + (1.0 - keep) * rate)
         progress = ((mean_stage.to(n.dtype) - 1.0) / (self.num_stages - 1)).clamp(0.0, 1.0)
         score = self.success_weight * (1.0 - self.success_ema) + self.stage_weight * (1.0 - progress)
         soft = torch.softmax(score / self.temperature, dim=0)
-        self.probs = self.min_prob + (1.0 - self.num_types * self.min_prob) * soft
+        self.probs.copy_(self.min_prob + (1.0 - self.num_types * self.min_prob) * soft)
 
     def sample(self, n: int) -> torch.Tensor:
         """``(n,)`` int64 type indices drawn from :attr:`probs` (inverse CDF: no host sync)."""
@@ -104,4 +105,4 @@ class AdaptiveTerrainSampler:
             value = state[key].to(self.device)
             if value.shape != (self.num_types,):
                 raise ValueError(f"{key} has shape {tuple(value.shape)}, expected ({self.num_types},)")
-            setattr(self, key, value.clone())
+            getattr(self, key).copy_(value)

@@ -192,7 +192,8 @@ class StageCurriculum:
         self._successes += successes
         if self.sampler is not None:
             self.sampler.update(episodes, successes, self.stage_table.float().mean(dim=0))
-        self.terrain_type = torch.where(done, self._draw_types(self.num_envs), self.terrain_type)
+        # In place: the env's whole-step CUDA graph keeps the addresses of every state tensor.
+        self.terrain_type.copy_(torch.where(done, self._draw_types(self.num_envs), self.terrain_type))
 
     def end_episodes(
         self,
@@ -258,7 +259,7 @@ class StageCurriculum:
                 raise ValueError(
                     f"{key} has shape {tuple(value.shape)}, expected {tuple(getattr(self, key).shape)}"
                 )
-            setattr(self, key, value.clone())
+            getattr(self, key).copy_(value)
         if self.sampler is not None and "sampler" in state:
             self.sampler.load_state_dict(state["sampler"])
 

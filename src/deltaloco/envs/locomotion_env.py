@@ -214,6 +214,9 @@ class LocomotionEnv(VecEnv):
             if self._step_graph is None:
                 self._capture_step()
             self._step_graph.replay()  # type: ignore[union-attr]
+            # Attributes the step (re)assigns point at the graph's outputs again, also after an eager
+            # step (evaluation) re-pointed them.
+            self.__dict__.update(self._graph_outputs)
         else:
             self._step_impl()
         self._steps_taken += 1
@@ -223,6 +226,27 @@ class LocomotionEnv(VecEnv):
         log.update(zip(self.terminations.log_names, self.terminations.log_values.clone().unbind(0)))
         extras = {"time_outs": self.time_out_buf.clone(), "log": log}
         return self._obs.clone(), self.reward_buf.clone(), self.done_buf.clone(), extras
+
+    # Attributes that _step_impl assigns anew (all other state is updated in place, so that the captured
+    # graph's fixed addresses stay the live ones).
+    _REASSIGNED = (
+        "_obs",
+        "last_forward_travel",
+        "map_heights_clean",
+        "base_pos_w",
+        "base_quat_w",
+        "base_lin_vel_w",
+        "base_lin_vel_b",
+        "base_ang_vel_b",
+        "projected_gravity",
+        "joint_pos",
+        "joint_vel",
+        "joint_torque",
+        "foot_pos_w",
+        "foot_vel_w",
+        "foot_contact",
+        "undesired_contact",
+    )
 
     def _capture_step(self) -> None:
         """Record :meth:`_step_impl` into one CUDA graph. torch captures on a side stream; the simulator's
@@ -235,6 +259,7 @@ class LocomotionEnv(VecEnv):
             self._step_impl()
         torch.cuda.synchronize(self.device)
         self._step_graph = graph
+        self._graph_outputs = {k: v for k, v in self.__dict__.items() if k in self._REASSIGNED}
 
     def _step_impl(self) -> None:
         a = self._static_actions.clamp(-self.action_clip, self.action_clip)
