@@ -23,6 +23,7 @@ from omegaconf import DictConfig
 
 from deltaloco.evaluation.attention import head_averaged_attention, splat_bilinear, world_to_map
 from deltaloco.evaluation.protocol import CheckpointRef, run_first_episodes, seed_everything
+from deltaloco.terrain.preview import draw_heights
 
 
 def _plt():  # noqa: ANN202
@@ -170,14 +171,7 @@ def draw_attention(
 def _draw_height(
     ax: Any, heights: np.ndarray, steppable: np.ndarray, extent: tuple, clip_below: float
 ) -> Any:
-    surface = heights[steppable] if steppable.any() else heights
-    vmin = max(float(surface.min()), clip_below)
-    vmax = max(float(surface.max()), vmin + 1e-3)
-    im = ax.imshow(
-        heights, origin="lower", extent=extent, cmap="terrain", vmin=vmin, vmax=vmax, interpolation="nearest"
-    )
-    pit = np.ma.masked_where(steppable, np.ones_like(heights))
-    ax.imshow(pit, origin="lower", extent=extent, cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
+    im = draw_heights(ax, heights, steppable, extent, clip_below=clip_below)
     ax.set_xticks([])
     ax.set_yticks([])
     return im

@@ -14,6 +14,23 @@ from deltaloco.terrain.grid import build_training_grid
 from deltaloco.terrain.tile import TileSpec
 
 
+def draw_heights(
+    ax: Any, heights: np.ndarray, steppable: np.ndarray, extent: tuple, *, clip_below: float | None = None
+) -> Any:
+    """Draw ``heights (ny, nx)`` [m] into ``ax`` over ``extent`` (x0, x1, y0, y1) [m] with non-steppable
+    cells in black; the colour scale spans the steppable surface (low end clamped at ``clip_below``).
+    Returns the height image (for a colour bar)."""
+    surface = heights[steppable] if steppable.any() else heights
+    vmin = float(surface.min()) if clip_below is None else max(float(surface.min()), clip_below)
+    vmax = max(float(surface.max()), vmin + 1e-3)
+    im = ax.imshow(
+        heights, origin="lower", extent=extent, cmap="terrain", vmin=vmin, vmax=vmax, interpolation="nearest"
+    )
+    pit = np.ma.masked_where(steppable, np.ones_like(heights))
+    ax.imshow(pit, origin="lower", extent=extent, cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
+    return im
+
+
 def render(
     path: Path,
     heights: np.ndarray,
@@ -42,16 +59,9 @@ def render(
     ny, nx = h.shape
     step = resolution * stride
     extent = (origin[0], origin[0] + nx * step, origin[1], origin[1] + ny * step)
-    surface = h[s] if s.any() else h
-    vmin = float(surface.min()) if clip_below is None else max(float(surface.min()), clip_below)
-    vmax = max(float(surface.max()), vmin + 1e-3)
     aspect = (extent[1] - extent[0]) / (extent[3] - extent[2])
     fig, ax = plt.subplots(figsize=(min(4 + 2.2 * aspect, 24), 4.2 if aspect > 3 else 5.5))
-    im = ax.imshow(
-        h, origin="lower", extent=extent, cmap="terrain", vmin=vmin, vmax=vmax, interpolation="nearest"
-    )
-    pit = np.ma.masked_where(s, np.ones_like(h))
-    ax.imshow(pit, origin="lower", extent=extent, cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
+    im = draw_heights(ax, h, s, extent, clip_below=clip_below)
     if spawns is not None:
         ax.plot(spawns[:, 0], spawns[:, 1], "r>", ms=4)
     fig.colorbar(im, ax=ax, label="height [m] (black: not steppable)", fraction=0.03)
