@@ -196,14 +196,7 @@ def terrain_gallery(
     bad = [n for n in names if n not in gens]
     if bad:
         raise ValueError(f"unknown terrain types {bad}; valid: {sorted(gens)}")
-    g = t.grid
-    spec = TileSpec(
-        length=float(g.tile_length),
-        width=float(g.tile_width),
-        resolution=float(t.resolution),
-        pad_length=float(g.pad_length),
-        pit_depth=float(t.pit_depth),
-    )
+    spec = TileSpec.from_terrain_config(t)
     courses = build_courses(t, seed=int(cfg.seed))
     plt = _plt()
     n_c = len(courses.type_names)

@@ -50,13 +50,7 @@ def build_training_grid(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
     stages = [int(s) for s in grid["stages"]]
     if not stages or any(not 1 <= s <= MAX_STAGE for s in stages):
         raise ValueError(f"grid.stages must be a non-empty list of stages in 1..{MAX_STAGE}, got {stages}")
-    spec = TileSpec(
-        length=float(grid["tile_length"]),
-        width=float(grid["tile_width"]),
-        resolution=float(cfg["resolution"]),
-        pad_length=float(grid["pad_length"]),
-        pit_depth=float(cfg["pit_depth"]),
-    )
+    spec = TileSpec.from_terrain_config(cfg)
     col_types = [(t, name, c) for t, name in enumerate(type_names) for c in range(columns[name])]
 
     rows, meta, segments = [], [], []

@@ -79,14 +79,7 @@ def write_previews(
     cfg: Mapping[str, Any], out: Path, *, seed: int, stages: tuple[int, ...] = (1, 5, 10), dpi: int = 110
 ) -> list[Path]:
     """Render every generator (training and evaluation-only) at ``stages``, each course and the grid."""
-    grid = cfg["grid"]
-    spec = TileSpec(
-        length=float(grid["tile_length"]),
-        width=float(grid["tile_width"]),
-        resolution=float(cfg["resolution"]),
-        pad_length=float(grid["pad_length"]),
-        pit_depth=float(cfg["pit_depth"]),
-    )
+    spec = TileSpec.from_terrain_config(cfg)
     written = []
     gens = {
         **load_generators(cfg["generators"]),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,19 @@ class TileSpec:
     resolution: float = 0.02
     pad_length: float = 1.0
     pit_depth: float = 1.0
+
+    @classmethod
+    def from_terrain_config(cls, cfg: Any) -> TileSpec:
+        """The training-tile geometry of a ``cfg.terrain`` node (``grid.tile_length``, ``grid.tile_width``,
+        ``grid.pad_length``, ``resolution``, ``pit_depth``)."""
+        grid = cfg["grid"]
+        return cls(
+            length=float(grid["tile_length"]),
+            width=float(grid["tile_width"]),
+            resolution=float(cfg["resolution"]),
+            pad_length=float(grid["pad_length"]),
+            pit_depth=float(cfg["pit_depth"]),
+        )
 
     def __post_init__(self) -> None:
         for name in ("length", "width", "resolution", "pit_depth"):
