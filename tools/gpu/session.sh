@@ -11,6 +11,10 @@ export PYTHONPATH=$PWD/src:/tmp/gpu-site WARP_CACHE_PATH=$PWD/.warp-cache DELTAL
 export PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
 mkdir -p "$out/bench" "$out/run"
+# kernels pre-compiled for sm_90 on the CPU machine (tools/gpu/aot_cache.py), if they came along
+if [[ -f .warp-aot/aot.tar.xz && ! -f .warp-cache/.aot-unpacked ]]; then
+  mkdir -p .warp-cache && tar -xJf .warp-aot/aot.tar.xz -C .warp-cache && touch .warp-cache/.aot-unpacked
+fi
 run=runs/gpu/delta-26x16-standard-s0
 if [[ $mode == first || $mode == bench ]]; then
   nvidia-smi -L
