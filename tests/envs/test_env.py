@@ -106,3 +106,25 @@ def test_step_updates_state_in_place(env):
         env.step(torch.randn(2, 12))
     after = {k: v.data_ptr() for k, v in _state_tensors(env).items()}
     assert after == before, sorted(k for k in before if after.get(k) != before[k])
+
+
+def test_stage10_evaluation_covers_every_type_with_fewer_envs_than_types(env):
+    # 2 envs, 8 terrain types -> 4 rounds; every type's stage-10 tile is visited and gets a rate.
+    from deltaloco.envs import evaluate_stage10
+
+    k = len(env.terrain_map.type_names)
+    stage = env.tile_lookup.shape[1] - 1
+    tiles_seen = set()
+
+    def still(obs):
+        tiles_seen.update(env.tile_index.tolist())
+        return torch.zeros(env.num_envs, 12)
+
+    rates = evaluate_stage10(env, still, stage=stage, distance=3.2)
+    assert list(rates) == list(env.terrain_map.type_names) and k > env.num_envs
+    # standing still for 0.2 s never travels 3.2 m: a success rate of exactly 0 on every type, no NaN
+    assert all(v == 0.0 for v in rates.values())
+    assert tiles_seen >= set(env.tile_lookup[:, stage, 0].tolist())
+    assert env._fixed_tiles is None  # back in training mode
+    capped = evaluate_stage10(env, still, stage=stage, distance=0.0, episodes_per_type=0)
+    assert all(v != v for v in capped.values())  # no episode counted: NaN, not a made-up rate

@@ -396,38 +396,44 @@ def evaluate_stage10(
     Env ``i`` is held on the ``stage`` tile of type ``i % K`` with the evaluation commands; an episode
     succeeds when it ends without a failure and with ``forward_travel >= distance`` [m] (4.0 s horizon).
     ``policy(obs: TensorDict) -> actions (N, 12)`` is called deterministically under inference mode.
-    Every env runs exactly its first episode; the env is switched back to training mode (and reset) at
-    the end. ``episodes_per_type`` caps the envs used per type (None: all, ``N // K`` or more).
+    Every env runs exactly its first episode; with fewer envs than types (N < K, a CPU run) the types
+    are covered in ``ceil(K / N)`` rounds (round ``r``: env ``i`` on type ``(i + r N) % K``), so every
+    type gets a rate. The env is switched back to training mode (and reset) at the end.
+    ``episodes_per_type`` caps the envs used per type (None: all, ``N // K`` or more).
     """
     k = len(env.terrain_map.type_names)
     n, d = env.num_envs, env.device
-    types = torch.arange(n, device=d) % k
     lookup = env.tile_lookup
     if not 0 <= stage < lookup.shape[1] or bool((lookup[:, stage, 0] < 0).any()):
         raise ValueError(
             f"the terrain has no tile at stage {stage} for every type; valid stages: grid.stages"
         )
-    used = torch.ones(n, dtype=torch.bool, device=d)
-    if episodes_per_type is not None:
-        used = (torch.arange(n, device=d) // k) < int(episodes_per_type)
-    env.set_eval_mode(True, tiles=lookup[types, stage, 0], distance=distance)
-    finished = torch.zeros(n, dtype=torch.bool, device=d)
-    result = torch.zeros(n, dtype=torch.bool, device=d)
-    obs = env.get_observations()
+    idx = torch.arange(n, device=d)
+    successes = torch.zeros(k, device=d)
+    episodes = torch.zeros(k, device=d)
     try:
-        with torch.inference_mode():
-            for _ in range(env.max_episode_length):  # policy steps, not envs
-                obs, _, done, _ = env.step(policy(obs))
-                first = done & ~finished
-                result |= first & env.success_buf
-                finished |= done
+        for r in range(-(-k // n) if n < k else 1):  # rounds, not envs (1 unless N < K)
+            g = idx + r * n  # global episode index: type g % K, its (g // K)-th episode on that type
+            types = g % k
+            env.set_eval_mode(True, tiles=lookup[types, stage, 0], distance=distance)
+            finished = torch.zeros(n, dtype=torch.bool, device=d)
+            result = torch.zeros(n, dtype=torch.bool, device=d)
+            obs = env.get_observations()
+            with torch.inference_mode():
+                for _ in range(env.max_episode_length):  # policy steps, not envs
+                    obs, _, done, _ = env.step(policy(obs))
+                    first = done & ~finished
+                    result |= first & env.success_buf
+                    finished |= done
+            sel = g < max(k, n)  # the last round's wrapped-around envs would repeat a type
+            if episodes_per_type is not None:
+                sel &= (g // k) < int(episodes_per_type)
+            successes.index_add_(0, types[sel], result[sel].float())
+            episodes.index_add_(0, types[sel], torch.ones_like(types[sel], dtype=torch.float))
     finally:
         env.set_eval_mode(False)
-    rates = {}
-    for t, name in enumerate(env.terrain_map.type_names):  # K terrain types, once per evaluation
-        sel = (types == t) & used
-        rates[name] = float(result[sel].float().mean()) if bool(sel.any()) else float("nan")
-    return rates
+    rates = (successes / episodes).tolist()  # NaN where a type had no episode (episodes_per_type=0)
+    return dict(zip(env.terrain_map.type_names, rates))
 
 
 class Stage10Evaluator:
