@@ -32,3 +32,11 @@ def test_foot_and_joint_friction_are_per_env(flat_sim: QuadrupedSim, robot):
     everyone = torch.ones(n, dtype=torch.bool)
     sim.set_friction(everyone, torch.full((n,), robot.friction))
     sim.set_joint_friction(everyone, torch.full((n, 12), robot.joint_friction))
+
+
+def test_heightfield_overflow_print_is_off_but_other_warnings_stay(flat_sim: QuadrupedSim):
+    import mujoco_warp as mjw
+
+    flags = int(flat_sim.solver.mjw_model.opt.warn_overflow)
+    assert flags & int(mjw.OverflowType.HFIELD) == 0
+    assert flags & int(mjw.OverflowType.LS_ITERATIONS)  # the solver's own warnings are kept

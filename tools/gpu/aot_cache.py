@@ -3,8 +3,9 @@
 A fresh GPU machine otherwise spends minutes of lent time compiling mujoco_warp's and our kernels with
 NVRTC. This loads every warp module the training step uses by stepping a small CPU env (module hashes
 do not depend on the device), then compiles each loaded module ahead of time for ``--arch`` (90:
-H100/H200) as both a CUBIN and a PTX, into ``--cache`` laid out as warp's own kernel cache, so that
-``WARP_CACHE_PATH=<cache>`` on the GPU finds them ("(cached)" in warp's load lines).
+H100/H200) as both a CUBIN and a PTX, into ``--cache/<warp version>/`` laid out as warp's own kernel
+cache, so that ``WARP_CACHE_PATH=<cache>`` on the GPU finds them ("(cached)" in warp's load lines).
+Pack it for the GPU machine with ``tar --exclude='*.cu' -C <cache> -cJf .warp-aot/aot.tar.xz .``.
 
     python tools/gpu/aot_cache.py --cache .warp-aot [--arch 90] [overrides ...]
 """
@@ -34,7 +35,8 @@ def main() -> None:
         env.step(torch.zeros(4, 12))
     import warp._src.context as ctx
 
-    wp.config.kernel_cache_dir = os.path.abspath(args.cache)  # the CPU run above used the usual cache
+    # the runtime looks in $WARP_CACHE_PATH/<warp version>/ (the CPU run above used the usual cache)
+    wp.config.kernel_cache_dir = os.path.join(os.path.abspath(args.cache), wp.__version__)
 
     t0 = time.time()
     done = 0

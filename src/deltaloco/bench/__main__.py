@@ -9,6 +9,7 @@ from collections.abc import Sequence
 BENCHMARKS: dict[str, str] = {
     "encoders": "deltaloco.bench.encoders",
     "env": "deltaloco.bench.env",
+    "plot": "deltaloco.bench.plot",
 }
 """Benchmark name -> module exposing ``main(argv: list[str] | None) -> None``."""
 

@@ -10,6 +10,9 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -79,6 +82,25 @@ def _write(rows: list[dict], args: argparse.Namespace, device: str, commit: str)
     (out / "env.md").write_text("\n".join(lines))
 
 
+def _time_in_subprocess(args: argparse.Namespace, device: str, h: int, w: int, n: int, mode: str) -> dict:
+    """One setting timed by ``python -m deltaloco.bench env --isolate no`` in a fresh process."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [
+            sys.executable, "-m", "deltaloco.bench", "env", "--device", device, "--num-envs", str(n),
+            "--map", f"{h}x{w}", "--cuda-graph", mode, "--steps", str(args.steps),
+            "--warmup", str(args.warmup), "--isolate", "no", "--out", tmp, *args.overrides,
+        ]  # fmt: skip
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        try:
+            (row,) = json.loads((Path(tmp) / "env.json").read_text())
+        except (OSError, ValueError):
+            tail = [ln for ln in (proc.stderr + proc.stdout).splitlines() if ln.strip()][-3:]
+            return {"env_steps_per_s": None, "error": f"exit {proc.returncode}: {' | '.join(tail)}"[:300]}
+    return {
+        k: v for k, v in row.items() if k not in ("num_envs", "map", "cuda_graph", "device", "card", "commit")
+    }
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m deltaloco.bench env", description=__doc__)
     ap.add_argument("--device", default="auto", help="cuda, cpu or auto")
@@ -92,6 +114,13 @@ def main(argv: Sequence[str] | None = None) -> None:
         default=["off"],
         choices=["off", "physics", "step"],
         help="env.cuda_graph modes to time (cuda only for physics/step)",
+    )
+    ap.add_argument(
+        "--isolate",
+        choices=["auto", "yes", "no"],
+        default="auto",
+        help="time each setting in a fresh process (auto: on cuda, where a failed graph capture leaves "
+        "the process's CUDA state broken for every later setting)",
     )
     ap.add_argument("--out", default="results/bench")
     ap.add_argument("overrides", nargs="*", help="extra Hydra overrides, e.g. terrain.resolution=0.05")
@@ -109,6 +138,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             raise SystemExit(f"--map takes HxW sizes like 26x16 or 41x25, got {m!r}") from None
         maps.append((h, w))
     rows, commit = [], git_commit()
+    isolate = args.isolate == "yes" or (args.isolate == "auto" and device.startswith("cuda"))
     for h, w in maps:
         for n in args.num_envs:
             for mode in args.cuda_graph:
@@ -118,14 +148,19 @@ def main(argv: Sequence[str] | None = None) -> None:
                     "map": f"{h}x{w}",
                     "cuda_graph": mode,
                     "device": device,
+                    "card": device_name(device),
                     "commit": commit,
                 }
-                try:
-                    row.update(
-                        _time_env(make_env(cfg, device, num_envs=n), args, device, physics=mode == "off")
-                    )
-                except Exception as err:  # one failing setting (e.g. out of memory) must not lose the others
-                    row.update(env_steps_per_s=None, error=f"{type(err).__name__}: {err}"[:300])
+                if isolate:
+                    row.update(_time_in_subprocess(args, device, h, w, n, mode))
+                else:
+                    try:
+                        env = make_env(cfg, device, num_envs=n)
+                        row.update(_time_env(env, args, device, physics=mode == "off"))
+                    except (
+                        Exception
+                    ) as err:  # one failing setting (e.g. out of memory) must not lose the others
+                        row.update(env_steps_per_s=None, error=f"{type(err).__name__}: {err}"[:300])
                 rows.append(row)
                 rate = row["env_steps_per_s"]
                 print(

@@ -250,12 +250,12 @@ class LocomotionEnv(VecEnv):
 
     def _capture_step(self) -> None:
         """Record :meth:`_step_impl` into one CUDA graph. torch captures on a side stream; the simulator's
-        warp kernels run on warp's stream, which ``sim`` orders after torch's and back with device
-        events, so they are forked into and joined back to the same capture. Capturing records without
-        executing; the caller replays the graph for this step."""
+        warp kernels are issued on that same stream, with warp told that it is being captured
+        (``sim.external_capture``; without it, a warp free during the capture raised CUDA error 906 on
+        an H200). Capturing records without executing; the caller replays the graph for this step."""
         graph = torch.cuda.CUDAGraph()
         torch.cuda.synchronize(self.device)
-        with torch.cuda.graph(graph):
+        with torch.cuda.graph(graph), self.sim.external_capture():
             self._step_impl()
         torch.cuda.synchronize(self.device)
         self._step_graph = graph

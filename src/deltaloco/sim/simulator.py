@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 
+import mujoco_warp as mjw
 import newton
 import numpy as np
 import torch
@@ -99,6 +100,12 @@ class QuadrupedSim:
                 iterations=iterations,
                 ls_iterations=ls_iterations,
             )
+            # mujoco_warp caps a geom-heightfield pair at mjMAXCONPAIR (50) contacts, as MuJoCo does,
+            # and printf's a warning per pair that overflows; with 2 cm cells only a base, thigh or shank
+            # lying on the ground overflows (a failure or undesired-contact state), and thousands of
+            # worlds flood the log. The cap itself stays; only its print is turned off.
+            mjw_opt = self.solver.mjw_model.opt
+            mjw_opt.warn_overflow = int(mjw_opt.warn_overflow) & ~int(mjw.OverflowType.HFIELD)
             self.state = self.model.state()
             self.control = self.model.control()
             newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
@@ -110,6 +117,7 @@ class QuadrupedSim:
             self._read_state()
         self._initial = self.snapshot()
         self.graph = None
+        self._capture_stream: wp.Stream | None = None
 
     # ------------------------------------------------------------------ setup
     def _alloc(self, ix: SceneIndex) -> None:
@@ -275,10 +283,35 @@ class QuadrupedSim:
         return True
 
     @contextlib.contextmanager
+    def external_capture(self):
+        """Run the simulator's warp work inside a CUDA graph that torch is capturing.
+
+        Use inside ``torch.cuda.graph(...)``: warp is told that the current torch stream is being
+        captured (``wp.capture_begin(external=True)``, so that it defers frees instead of calling the
+        capture-breaking ``cudaFree``) and issues its kernels on that stream itself rather than forking
+        its own stream into the capture. No-op on the CPU.
+        """
+        if not self.device.is_cuda:
+            yield
+            return
+        stream = wp.stream_from_torch(torch.cuda.current_stream(self.torch_device))
+        wp.capture_begin(device=self.device, stream=stream, external=True, capture_mode=wp.CaptureMode.GLOBAL)
+        self._capture_stream = stream
+        try:
+            yield
+        finally:
+            self._capture_stream = None
+            wp.capture_end(device=self.device, stream=stream)
+
+    @contextlib.contextmanager
     def _streams(self):
         """Order warp's stream after torch's and vice versa (device-side events, no host sync)."""
         if not self.device.is_cuda:
             yield
+            return
+        if self._capture_stream is not None:  # inside external_capture: torch's capturing stream
+            with wp.ScopedStream(self._capture_stream, sync_enter=False, sync_exit=False):
+                yield
             return
         torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.torch_device))
         warp_stream = self.device.stream

@@ -1,0 +1,115 @@
+"""``python -m deltaloco.bench plot [--dir results/bench]``: PNGs of the benchmark JSONs in ``--dir``.
+
+Reads ``encoders.json`` (``python -m deltaloco.bench encoders``) and ``env.json`` (``... env``) where
+present and writes ``encoders.png`` (forward+backward samples/s per encoder vs map cells, log scale) and
+``env.png`` (env-steps/s vs number of envs per ``cuda_graph`` mode, with the physics-only rate and the
+300k target of issue #4). The card and commit in each title come from the JSON rows, not from this
+machine; rows without a measurement (an ``error``) are left out of the curves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+ENV_TARGET = 300_000  # env-steps/s at 4096 envs (issue #4, on an H100)
+
+
+def _cells(map_tag: str) -> int:
+    h, w = (int(v) for v in map_tag.split("x"))
+    return h * w
+
+
+def _provenance(rows: list[dict], device_key: str) -> str:
+    devices = sorted({str(r.get(device_key)) for r in rows})
+    commits = sorted({str(r.get("commit")) for r in rows})
+    return f"{', '.join(devices)} | commit {', '.join(commits)}"
+
+
+def plot_encoders(rows: list[dict], out: Path) -> Path:
+    """samples/s vs map cells, one line per encoder."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name in sorted({r["encoder"] for r in rows}):
+        pts = sorted((_cells(r["map"]), r["samples_per_s"], r["map"]) for r in rows if r["encoder"] == name)
+        pts = [p for p in pts if p[1]]
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=name)
+    maps = sorted({r["map"] for r in rows}, key=_cells)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks([_cells(m) for m in maps], maps)
+    ax.minorticks_off()
+    ax.set_xlabel("elevation map (rows x cols)")
+    ax.set_ylabel("forward + backward samples/s")
+    batch = sorted({r.get("batch") for r in rows})
+    ax.set_title(f"Encoder throughput, batch {batch[0] if len(batch) == 1 else batch}\n"
+                 f"{_provenance(rows, 'device')}", fontsize=10)  # fmt: skip
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "encoders.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_env(rows: list[dict], out: Path, device_names: str) -> Path:
+    """env-steps/s vs num_envs per map and cuda_graph mode; physics-only dashed."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for key in sorted({(r["map"], r["cuda_graph"]) for r in rows}):
+        pts = sorted((r["num_envs"], r) for r in rows if (r["map"], r["cuda_graph"]) == key)
+        pts = [(n, r) for n, r in pts if r.get("env_steps_per_s")]
+        if not pts:
+            continue
+        line = ax.plot([n for n, _ in pts], [r["env_steps_per_s"] for _, r in pts], marker="o",
+                       label=f"{key[0]} cuda_graph={key[1]}")  # fmt: skip
+        phys = [(n, r["physics_steps_per_s"]) for n, r in pts if r.get("physics_steps_per_s")]
+        if phys:
+            ax.plot([n for n, _ in phys], [v for _, v in phys], ls="--", marker=".",
+                    color=line[0].get_color(), label=f"{key[0]} physics only")  # fmt: skip
+    ax.axhline(ENV_TARGET, color="grey", ls=":", label="target at 4096 envs (issue #4)")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("parallel envs")
+    ax.set_ylabel("env-steps/s (policy steps, 4 substeps each)")
+    ax.set_title(f"Environment throughput\n{device_names} | commit "
+                 f"{', '.join(sorted({str(r.get('commit')) for r in rows}))}", fontsize=10)  # fmt: skip
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "env.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m deltaloco.bench plot", description=__doc__)
+    ap.add_argument("--dir", default="results/bench", help="folder with encoders.json / env.json")
+    ap.add_argument("--env-card", default=None, help="card name for env.png (env.json stores only 'cuda')")
+    args = ap.parse_args(list(argv) if argv is not None else None)
+    folder = Path(args.dir)
+    if not folder.is_dir():
+        raise SystemExit(f"--dir {folder} does not exist")
+    written = []
+    if (folder / "encoders.json").exists():
+        written.append(plot_encoders(json.loads((folder / "encoders.json").read_text()), folder))
+    if (folder / "env.json").exists():
+        rows = json.loads((folder / "env.json").read_text())
+        card = args.env_card or _provenance(rows, "card" if all("card" in r for r in rows) else "device")
+        card = card.split(" | ")[0]
+        written.append(plot_env(rows, folder, card))
+    if not written:
+        raise SystemExit(f"no encoders.json or env.json in {folder}")
+    for p in written:
+        print(f"[bench plot] wrote {p}")
+
+
+if __name__ == "__main__":
+    main()
