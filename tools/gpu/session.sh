@@ -5,6 +5,9 @@
 #   bash tools/gpu/session.sh bench  <commit> 0                 # benches only
 #   bash tools/gpu/session.sh resume <commit> <train_seconds>   # continue that run
 # Everything worth keeping is copied under $OUT (bench/ and run/).
+# Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
+#   tar --exclude='*.cu' -C /tmp/aot -cJf .warp-aot/aot.tar.xz .   (~4 min on 2 cores, ~8 MB), and carry
+# .warp-aot with .gpu-b: it saves the ~55 s of kernel compilation a fresh GPU machine spends otherwise.
 set -uo pipefail
 mode=$1 commit=$2 train_s=$3
 export PYTHONPATH=$PWD/src:/tmp/gpu-site WARP_CACHE_PATH=$PWD/.warp-cache DELTALOCO_COMMIT=$commit

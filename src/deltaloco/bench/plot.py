@@ -33,6 +33,15 @@ def _provenance(rows: list[dict], device_key: str) -> str:
     return f"{', '.join(devices)} | commit {', '.join(commits)}"
 
 
+def _finish(fig: plt.Figure, ax: plt.Axes, path: Path) -> Path:
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def plot_encoders(rows: list[dict], out: Path) -> Path:
     """samples/s vs map cells, one line per encoder."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -51,13 +60,7 @@ def plot_encoders(rows: list[dict], out: Path) -> Path:
     batch = sorted({r.get("batch") for r in rows})
     ax.set_title(f"Encoder throughput, batch {batch[0] if len(batch) == 1 else batch}\n"
                  f"{_provenance(rows, 'device')}", fontsize=10)  # fmt: skip
-    ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "encoders.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, out / "encoders.png")
 
 
 def plot_env(rows: list[dict], out: Path, device_names: str) -> Path:
@@ -80,13 +83,7 @@ def plot_env(rows: list[dict], out: Path, device_names: str) -> Path:
     ax.set_ylabel("env-steps/s (policy steps, 4 substeps each)")
     ax.set_title(f"Environment throughput\n{device_names} | commit "
                  f"{', '.join(sorted({str(r.get('commit')) for r in rows}))}", fontsize=10)  # fmt: skip
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "env.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, out / "env.png")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
