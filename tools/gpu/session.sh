@@ -23,7 +23,7 @@ if [[ $mode == first || $mode == bench ]]; then
   nvidia-smi -L
   timeout 240 python -m deltaloco.bench env --device cuda --num-envs 4096 1024 8192 --map 41x25 --steps 50 \
     --warmup 10 --cuda-graph off physics step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -20
-  timeout 100 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 --maps 26x16 41x25 81x49 --out "$out/bench" 2>&1 \
+  timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 \
     | grep -v "^Module" | tail -40
   # train with the fastest env.cuda_graph mode that worked at 4096 envs (off if none was measured)
   graph=$(python - "$out/bench/env.json" <<'PY'
