@@ -3,6 +3,7 @@
 # Runs on the GPU machine from the repo root, after `bash .gpu-b/install.sh`:
 #   bash tools/gpu/session.sh first  <commit> <train_seconds>   # benches + a new DELTA 26x16 run
 #   bash tools/gpu/session.sh bench  <commit> 0                 # benches only
+#   bash tools/gpu/session.sh train  <commit> <train_seconds> [off|physics|step]  # the run, no benches
 #   bash tools/gpu/session.sh resume <commit> <train_seconds>   # continue that run
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
@@ -36,12 +37,18 @@ print(max(rows, key=lambda r: r["env_steps_per_s"])["cuda_graph"] if rows else "
 PY
 )
   [[ $mode == bench ]] && { ls -la "$out"/*; exit 0; }
+fi
+if [[ $mode == first || $mode == train ]]; then
+  [[ $mode == train ]] && graph=${4:-off}
   echo "training with env.cuda_graph=$graph"
   python -m deltaloco.train encoder=delta map=std env.cuda_graph="$graph" train.runs_dir=runs/gpu \
     train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 2>&1 \
     | grep -v "^Module"
-else
+elif [[ $mode == resume ]]; then
   python -m deltaloco.train resume=$run train.max_wall_s="$train_s" 2>&1 | grep -v "^Module"
+else
+  echo "unknown mode '$mode'; valid: first bench train resume" >&2
+  exit 2
 fi
 for f in metrics.csv status.json config.yaml; do cp "$run/$f" "$out/run/" 2>/dev/null; done
 ls -t "$run"/checkpoints/*.pt 2>/dev/null | head -1 | xargs -r -I{} cp {} "$out/run/"
