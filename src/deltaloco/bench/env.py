@@ -154,12 +154,11 @@ def main(argv: Sequence[str] | None = None) -> None:
                 if isolate:
                     row.update(_time_in_subprocess(args, device, h, w, n, mode))
                 else:
+                    # one failing setting (e.g. out of memory) must not lose the others
                     try:
                         env = make_env(cfg, device, num_envs=n)
                         row.update(_time_env(env, args, device, physics=mode == "off"))
-                    except (
-                        Exception
-                    ) as err:  # one failing setting (e.g. out of memory) must not lose the others
+                    except Exception as err:
                         row.update(env_steps_per_s=None, error=f"{type(err).__name__}: {err}"[:300])
                 rows.append(row)
                 rate = row["env_steps_per_s"]
