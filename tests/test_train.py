@@ -99,3 +99,14 @@ def test_resume_continues_after_latest_checkpoint(tmp_path):
     assert df["env_steps"].is_monotonic_increasing
     assert json.loads((run_dir / "status.json").read_text())["state"] == "finished"
     assert (run_dir / "checkpoints" / "model_2.pt").is_file()
+
+
+@pytest.mark.parametrize(
+    "override,valid",
+    [("train.compile=fast", "reduce-overhead"), ("train.matmul_precision=tf32", "highest")],
+)
+def test_bad_speed_options_are_refused_before_any_write(tmp_path, override, valid):
+    runs = tmp_path / "runs"
+    with pytest.raises(ValueError, match=f"valid values.*{valid}"):
+        train(compose([f"train.runs_dir={runs}", "encoder=mlp", override]))
+    assert not runs.exists() or not any(runs.iterdir())

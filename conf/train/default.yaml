@@ -17,6 +17,12 @@ train:
     _target_: deltaloco.envs.locomotion_env.Stage10Evaluator
   max_wall_s: null            # [s] stop after the iteration that ends past this budget (checkpointed; resume=<run dir>)
   print_every: 1              # progress line every this many iterations
+  # torch.compile mode of the terrain encoder: null (eager), default, reduce-overhead, max-autotune,
+  # max-autotune-no-cudagraphs. Speed only: parameters and checkpoints are the same (docs/training.md).
+  compile: null
+  # torch.set_float32_matmul_precision: highest (full fp32), high (TF32 matmuls on GPUs that have it),
+  # medium (bf16 internally). Changes numerics: part of the experiment, unlike train.compile.
+  matmul_precision: highest
   init_at_random_ep_len: false
   # Handed to rsl-rl's OnPolicyRunner (deep-copied; rsl-rl pops keys).
   runner:

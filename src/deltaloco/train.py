@@ -35,6 +35,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from deltaloco.config import conf_dir, resolve_device
+from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.provenance import device_name, git_commit
 from deltaloco.rl.logging import MetricsTable, read_status, write_status
 from deltaloco.rl.runner import DeltaRunner, WallBudgetReached, latest_checkpoint
@@ -49,11 +50,23 @@ INVOCATION_KEYS = (
     "train.if_exists",
     "train.max_wall_s",
     "train.print_every",
+    "train.compile",
     "train.runs_dir",
     "train.run_name",
 )
 """Config keys (and key prefixes) that belong to one invocation, not to the run: they may differ between
 the stored ``config.yaml`` and a re-run of the same job without making it a different experiment."""
+
+MATMUL_PRECISIONS = ("highest", "high", "medium")
+"""Valid ``train.matmul_precision`` values (``torch.set_float32_matmul_precision``)."""
+
+
+def set_matmul_precision(value: str) -> None:
+    """``torch.set_float32_matmul_precision(value)``; ``ValueError`` lists the valid values."""
+    if value not in MATMUL_PRECISIONS:
+        raise ValueError(f"unknown train.matmul_precision {value!r}; valid values: {list(MATMUL_PRECISIONS)}")
+    torch.set_float32_matmul_precision(value)
+
 
 RANK_SEED_STRIDE = 1_000_003
 """Rank ``r`` seeds its RNGs with ``seed + next_iteration + r * stride``: distinct streams per rank
@@ -307,6 +320,9 @@ def train(
     device = learner_device(str(cfg.device), dist)  # before any disk access: a bad layout writes nothing
     # The budget belongs to this invocation, not to the run: a resumed run takes the caller's.
     max_wall_s = cfg.train.get("max_wall_s")
+    compile_mode = cfg.train.get("compile")
+    if compile_mode is not None and compile_mode not in COMPILE_MODES:
+        raise ValueError(f"unknown train.compile {compile_mode!r}; valid values: null, {list(COMPILE_MODES)}")
     resume = cfg.get("resume")
     if resume:
         plan, cfg = _resume_plan(str(resume))
@@ -322,7 +338,7 @@ def train(
         print(f"[deltaloco.train] skip {plan.run_dir}: {plan.reason}", flush=True)
         return plan.run_dir
     try:
-        return _run_planned(plan, cfg, dist, device, max_wall_s, hydra_output)
+        return _run_planned(plan, cfg, dist, device, (max_wall_s, compile_mode), hydra_output)
     finally:
         if dist.world_size > 1 and torch.distributed.is_initialized():
             torch.distributed.destroy_process_group()
@@ -338,9 +354,13 @@ def _run_planned(
     cfg: DictConfig,
     dist: DistEnv,
     device: str,
-    max_wall_s: float | None,
+    invocation: tuple[float | None, str | None],
     hydra_output: Path | None,
 ) -> Path:
+    """``invocation``: this call's ``(train.max_wall_s, train.compile)``, which a resumed run takes
+    from the caller rather than from its stored config."""
+    max_wall_s, compile_mode = invocation
+    set_matmul_precision(str(cfg.train.get("matmul_precision", "highest")))  # validated before any write
     run_dir, checkpoint, ckpt_it = plan.run_dir, plan.checkpoint, plan.checkpoint_iteration
     status: dict[str, Any] = {}
     metrics: MetricsTable | None = None
@@ -375,6 +395,7 @@ def _run_planned(
         eval_interval=int(cfg.train.eval_interval),
         print_every=int(cfg.train.print_every),
         max_wall_s=max_wall_s,
+        compile_mode=compile_mode,
     )
     return _learn(runner, cfg, dist, run_dir, checkpoint, ckpt_it, status, metrics)
 

@@ -119,3 +119,44 @@ def test_paper_encoders_plug_in(name, seeded):
     assert m(obs).shape == (2, 12)
     assert m.mlp[0].in_features == 48 + 64
     assert torch.allclose(torch.jit.script(m.as_jit())(obs["policy"]), m(obs), atol=1e-5)
+
+
+DELTA_SMALL = {"_target_": "deltaloco.models.delta.DeltaEncoder", "num_layers": 1, "patch_step": 0.05}
+
+
+@pytest.mark.parametrize("share", [True, False])
+def test_compile_encoders_keeps_outputs_and_checkpoints(seeded, share):
+    from deltaloco.models.terrain_model import compile_encoders
+
+    alg = algorithm(share_encoder=share)
+    obs = observations(5)
+    mean, value = alg.actor(obs), alg.critic(obs)
+    keys = (list(alg.actor.state_dict()), list(alg.critic.state_dict()))
+    # the eager backend runs torch.compile's tracing (dynamo) without building kernels: seconds on a CPU
+    assert compile_encoders(alg.actor, alg.critic, mode="default", backend="eager") == (1 if share else 2)
+    assert alg.actor.encoder._compiled_call_impl is not None
+    torch.testing.assert_close(alg.actor(obs), mean)
+    torch.testing.assert_close(alg.critic(obs), value)
+    assert (list(alg.actor.state_dict()), list(alg.critic.state_dict())) == keys
+
+
+def test_compile_encoders_traces_delta_and_rejects_unknown_modes(seeded):
+    from deltaloco.models.terrain_model import compile_encoders
+
+    obs = observations(3)
+    actor = model(obs, "actor", 12, [32], encoder=DELTA_SMALL)
+    mean = actor(obs)
+    compile_encoders(actor, mode="default", backend="eager")
+    torch.testing.assert_close(actor(obs), mean)
+    with pytest.raises(ValueError, match="valid values.*reduce-overhead"):
+        compile_encoders(actor, mode="fast")
+
+
+def test_matmul_precision_is_validated():
+    from deltaloco.train import set_matmul_precision
+
+    before = torch.get_float32_matmul_precision()
+    with pytest.raises(ValueError, match="valid values.*highest"):
+        set_matmul_precision("tf32")
+    set_matmul_precision(before)
+    assert torch.get_float32_matmul_precision() == before

@@ -162,6 +162,26 @@ class TerrainModel(MLPModel):
         return self.proprio_dim + self.embedding_dim
 
 
+COMPILE_MODES = ("default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs")
+"""Valid ``train.compile`` values besides ``null`` (torch.compile's modes)."""
+
+
+def compile_encoders(*models: nn.Module, mode: str, backend: str = "inductor") -> int:
+    """``torch.compile`` (in place, ``nn.Module.compile``) the terrain encoder of every
+    :class:`TerrainModel` among ``models``, each distinct encoder once (a shared one is compiled for
+    actor and critic together). Parameters, ``state_dict`` keys and checkpoints are unchanged: only the
+    forward pass runs as compiled kernels. Returns how many encoders were compiled."""
+    if mode not in COMPILE_MODES:
+        raise ValueError(f"unknown torch.compile mode {mode!r}; valid values: {list(COMPILE_MODES)} or null")
+    done: list[nn.Module] = []
+    for model in models:
+        encoder = getattr(model, "encoder", None) if isinstance(model, TerrainModel) else None
+        if encoder is not None and not any(encoder is e for e in done):
+            encoder.compile(mode=mode, backend=backend, dynamic=None)
+            done.append(encoder)
+    return len(done)
+
+
 def _scriptable(encoder: nn.Module, proprio_dim: int, rows: int, cols: int) -> nn.Module:
     encoder = copy.deepcopy(encoder).cpu().eval()
     try:

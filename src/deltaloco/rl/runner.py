@@ -24,6 +24,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
+from deltaloco.models.terrain_model import compile_encoders
 from deltaloco.rl.logging import MetricsTable, Progress, progress_line, write_status
 
 
@@ -166,6 +167,8 @@ class DeltaRunner(OnPolicyRunner):
         print_every: progress line every this many iterations.
         max_wall_s: optional wall-clock budget [s]; when an iteration ends past it, the runner checkpoints
             and raises :class:`WallBudgetReached` (the run stays resumable with ``resume=<run dir>``).
+        compile_mode: ``torch.compile`` mode for the terrain encoder(s) (``train.compile``; None: eager).
+            Checkpoints are the same either way.
     """
 
     def __init__(
@@ -181,6 +184,7 @@ class DeltaRunner(OnPolicyRunner):
         eval_interval: int = 50,
         print_every: int = 1,
         max_wall_s: float | None = None,
+        compile_mode: str | None = None,
     ) -> None:
         import copy
 
@@ -189,6 +193,8 @@ class DeltaRunner(OnPolicyRunner):
                 f"eval_interval and print_every must be >= 1, got {eval_interval}, {print_every}"
             )
         super().__init__(env, copy.deepcopy(train_cfg), log_dir=str(run_dir), device=device)
+        if compile_mode is not None:
+            compile_encoders(self.alg.actor, self.alg.critic, mode=compile_mode)
         self.run_dir = Path(run_dir)
         self.checkpoint_dir = self.run_dir / "checkpoints"
         if self.is_main:
