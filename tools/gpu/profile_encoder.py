@@ -65,6 +65,10 @@ def main() -> None:
         flush=True,
     )
     print(events.table(sort_by="self_device_time_total", row_limit=25, max_name_column_width=60))
+    torch.set_float32_matmul_precision("high")
+    tf32 = _time(encoder, proprio, elevation_map, args.iters)
+    print(f"matmul_precision=high (TF32): {tf32 * 1e3:.2f} ms/step ({eager / tf32:.2f}x)", flush=True)
+    torch.set_float32_matmul_precision("highest")
     if args.compile:
         try:
             compiled = torch.compile(encoder)
