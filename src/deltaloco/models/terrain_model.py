@@ -192,41 +192,15 @@ def _scriptable(encoder: nn.Module, proprio_dim: int, rows: int, cols: int) -> n
         return torch.jit.trace(encoder, example, check_trace=False)
 
 
-class _TorchTerrainModel(nn.Module):
-    def __init__(self, model: TerrainModel) -> None:
+class _ExportedTerrainModel(nn.Module):
+    """``forward(obs (B, 48 + H*W*3)) -> mean action (B, output_dim)`` on copies of a model's parts."""
+
+    def __init__(self, model: TerrainModel, encoder: nn.Module) -> None:
         super().__init__()
         self.proprio_dim = model.proprio_dim
         self.rows, self.cols = model.map_rows, model.map_cols
-        self.obs_normalizer = copy.deepcopy(model.obs_normalizer).cpu()
-        self.encoder = _scriptable(model.encoder, model.proprio_dim, model.map_rows, model.map_cols)
-        self.mlp = copy.deepcopy(model.mlp).cpu()
-        if model.distribution is not None:
-            self.deterministic_output = model.distribution.as_deterministic_output_module()
-        else:
-            self.deterministic_output = nn.Identity()
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        proprio = self.obs_normalizer(x[:, : self.proprio_dim])
-        elevation_map = x[:, self.proprio_dim :].reshape(-1, self.rows, self.cols, 3)
-        latent = torch.cat([proprio, self.encoder(proprio, elevation_map)], dim=-1)
-        return self.deterministic_output(self.mlp(latent))
-
-    @torch.jit.export
-    def reset(self) -> None:
-        pass
-
-
-class _OnnxTerrainModel(nn.Module):
-    is_recurrent: bool = False
-
-    def __init__(self, model: TerrainModel, verbose: bool) -> None:
-        super().__init__()
-        self.verbose = verbose
-        self.proprio_dim = model.proprio_dim
-        self.rows, self.cols = model.map_rows, model.map_cols
-        self.input_size = model.input_dim
         self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
-        self.encoder = copy.deepcopy(model.encoder)
+        self.encoder = encoder
         self.mlp = copy.deepcopy(model.mlp)
         if model.distribution is not None:
             self.deterministic_output = model.distribution.as_deterministic_output_module()
@@ -238,6 +212,26 @@ class _OnnxTerrainModel(nn.Module):
         elevation_map = x[:, self.proprio_dim :].reshape(-1, self.rows, self.cols, 3)
         latent = torch.cat([proprio, self.encoder(proprio, elevation_map)], dim=-1)
         return self.deterministic_output(self.mlp(latent))
+
+
+class _TorchTerrainModel(_ExportedTerrainModel):
+    def __init__(self, model: TerrainModel) -> None:
+        encoder = _scriptable(model.encoder, model.proprio_dim, model.map_rows, model.map_cols)
+        super().__init__(model, encoder)
+        self.cpu()
+
+    @torch.jit.export
+    def reset(self) -> None:
+        pass
+
+
+class _OnnxTerrainModel(_ExportedTerrainModel):
+    is_recurrent: bool = False
+
+    def __init__(self, model: TerrainModel, verbose: bool) -> None:
+        super().__init__(model, copy.deepcopy(model.encoder))
+        self.verbose = verbose
+        self.input_size = model.input_dim
 
     def get_dummy_inputs(self) -> tuple[torch.Tensor]:
         return (torch.zeros(1, self.input_size),)
