@@ -102,8 +102,7 @@ def test_attention_recorder_counts_touchdowns(run_dir):
     from omegaconf import OmegaConf
 
     from deltaloco.envs import make_env
-    from deltaloco.evaluation.protocol import AttentionRecorder, load_actor, run_first_episodes
-    from deltaloco.evaluation.suites import StageRule
+    from deltaloco.evaluation.protocol import AttentionRecorder, StageRule, load_actor, run_first_episodes
 
     cfg = OmegaConf.merge(OmegaConf.load(run_dir / "config.yaml"), {"env": {"episode_length_s": 0.4}})
     env = make_env(cfg, "cpu", num_envs=2)

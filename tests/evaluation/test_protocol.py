@@ -4,8 +4,7 @@ import pytest
 import torch
 
 from deltaloco.evaluate import EVAL_COLUMNS, main, new_output_path, write_rows
-from deltaloco.evaluation.protocol import episode_layout, resolve_checkpoint
-from deltaloco.evaluation.suites import episode_stats
+from deltaloco.evaluation.protocol import episode_layout, episode_stats, resolve_checkpoint
 
 
 def test_episode_layout_deals_every_episode_once():

@@ -79,7 +79,7 @@ def capture_attention_state(
     final-layer ``locations (P, 2)`` [m], head-averaged ``weights (P,)``, the attention grid ``(H, W)`` and
     the next touchdowns ``(Q, 2)`` [m, map frame of that state] (numpy).
     """
-    from deltaloco.evaluation.suites import StageRule
+    from deltaloco.evaluation.protocol import StageRule
 
     ctx.grid_types.add(item)
     ctx.env_sizes.setdefault("grid", 1)

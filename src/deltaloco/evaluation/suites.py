@@ -21,9 +21,12 @@ from omegaconf import DictConfig, OmegaConf
 from deltaloco.evaluation.protocol import (
     AttentionRecorder,
     CheckpointRef,
+    CourseRule,
     EpisodeResults,
     Progress,
+    StageRule,
     episode_layout,
+    episode_stats,
     load_actor,
     run_first_episodes,
     seed_everything,
@@ -113,53 +116,6 @@ def _row(suite: str, item: str, seed: int, episodes: int, ctx: EvalContext, **va
     }
     row.update(values)
     return row
-
-
-def episode_stats(values: torch.Tensor) -> tuple[float, float]:
-    """Mean and sample std (ddof 1) over the finite entries of ``values (E,)``; NaN where undefined."""
-    v = values[torch.isfinite(values)].double()
-    if v.numel() == 0:
-        return NAN, NAN
-    return float(v.mean()), float(v.std(unbiased=True)) if v.numel() > 1 else NAN
-
-
-class StageRule:
-    """Stage-10 protocol: the episode ends with the env's episode (failure or the 4.0 s time-out) and
-    succeeds with no failure and ``forward_travel >= distance`` [m]."""
-
-    def __init__(self, *, distance: float) -> None:
-        self.distance = float(distance)
-
-    def update(self, step: int, env: Any, done: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return done, ~env.failed_buf & (env.last_forward_travel >= self.distance)
-
-
-class CourseRule:
-    """Course protocol: success = base x reaches ``finish_x`` without failure within ``limit_steps``;
-    progress = the furthest base x reached, as a fraction of ``finish_x - spawn_x``, in [0, 1].
-
-    Args: ``finish_x, spawn_x (N,)`` [m] world; ``limit_steps (N,) int64`` policy steps.
-    """
-
-    def __init__(self, *, finish_x: torch.Tensor, spawn_x: torch.Tensor, limit_steps: torch.Tensor) -> None:
-        if bool((finish_x <= spawn_x).any()):
-            raise ValueError("every course needs finish_x > spawn_x")
-        self.finish_x, self.spawn_x, self.limit = finish_x, spawn_x, limit_steps
-        self.max_x = spawn_x.clone()
-        self._ended = torch.zeros_like(spawn_x, dtype=torch.bool)
-
-    def update(self, step: int, env: Any, done: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = env.base_pos_w[:, 0]
-        live = ~done & ~self._ended  # after a done the base is already back at the spawn point
-        self.max_x = torch.where(live, torch.maximum(self.max_x, x), self.max_x)
-        crossed = live & (x >= self.finish_x)
-        ended = done | crossed | (step + 1 >= self.limit)
-        self._ended |= ended
-        return ended, crossed
-
-    def progress(self) -> torch.Tensor:
-        """``(N,)`` fraction of the course completed, in [0, 1]."""
-        return ((self.max_x - self.spawn_x) / (self.finish_x - self.spawn_x)).clamp(0.0, 1.0)
 
 
 class _Suite(abc.ABC):
