@@ -6,6 +6,7 @@
 #   bash tools/gpu/session.sh train  <commit> <train_seconds> [off|physics|step]  # the run, no benches
 #   bash tools/gpu/session.sh resume <commit> <train_seconds>   # continue that run
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
+#   bash tools/gpu/session.sh probe  <commit> 0    # profile + env graphs at 4096 + encoder bench (one call)
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
 #   tar --exclude='*.cu' -C /tmp/aot -cJf .warp-aot/aot.tar.xz .   (~4 min on 2 cores, ~8 MB), and carry
@@ -45,14 +46,21 @@ if [[ $mode == first || $mode == train ]]; then
   python -m deltaloco.train encoder=delta map=std env.cuda_graph="$graph" train.runs_dir=runs/gpu \
     train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 2>&1 \
     | grep -v "^Module"
-elif [[ $mode == profile ]]; then
+elif [[ $mode == profile || $mode == probe ]]; then
   nvidia-smi -L
-  timeout 200 python tools/gpu/profile_encoder.py --compile 2>&1 | grep -v "^Module" | tee "$out/bench/profile.txt"
+  timeout 170 python tools/gpu/profile_encoder.py --compile 2>&1 | grep -v "^Module" | tee "$out/bench/profile.txt"
+  if [[ $mode == probe ]]; then
+    timeout 170 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
+      --warmup 10 --cuda-graph off step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -12
+    timeout 170 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
+      --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
+  fi
+  ls -la "$out"/*
   exit 0
 elif [[ $mode == resume ]]; then
   python -m deltaloco.train resume=$run train.max_wall_s="$train_s" 2>&1 | grep -v "^Module"
 else
-  echo "unknown mode '$mode'; valid: first bench train resume profile" >&2
+  echo "unknown mode '$mode'; valid: first bench train resume profile probe" >&2
   exit 2
 fi
 for f in metrics.csv status.json config.yaml; do cp "$run/$f" "$out/run/" 2>/dev/null; done
