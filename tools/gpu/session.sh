@@ -3,8 +3,8 @@
 # Runs on the GPU machine from the repo root, after `bash .gpu-b/install.sh`:
 #   bash tools/gpu/session.sh first  <commit> <train_seconds>   # benches + a new DELTA 26x16 run
 #   bash tools/gpu/session.sh bench  <commit> 0                 # benches only
-#   bash tools/gpu/session.sh train  <commit> <train_seconds> [off|physics|step]  # the run, no benches
-#   bash tools/gpu/session.sh resume <commit> <train_seconds>   # continue that run
+#   bash tools/gpu/session.sh train  <commit> <train_seconds> [off|physics|step] [hydra overrides...]
+#   bash tools/gpu/session.sh resume <commit> <train_seconds> [overrides: train.compile=...]  # continue
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
 #   bash tools/gpu/session.sh probe  <commit> 0    # profile + env graphs at 4096 + encoder bench (one call)
 # Everything worth keeping is copied under $OUT (bench/ and run/).
@@ -44,7 +44,7 @@ if [[ $mode == first || $mode == train ]]; then
   [[ $mode == train ]] && graph=${4:-off}
   echo "training with env.cuda_graph=$graph"
   python -m deltaloco.train encoder=delta map=std env.cuda_graph="$graph" train.runs_dir=runs/gpu \
-    train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 2>&1 \
+    train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 "${@:5}" 2>&1 \
     | grep -v "^Module"
 elif [[ $mode == profile || $mode == probe ]]; then
   nvidia-smi -L
@@ -58,7 +58,7 @@ elif [[ $mode == profile || $mode == probe ]]; then
   ls -la "$out"/*
   exit 0
 elif [[ $mode == resume ]]; then
-  python -m deltaloco.train resume=$run train.max_wall_s="$train_s" 2>&1 | grep -v "^Module"
+  python -m deltaloco.train resume=$run train.max_wall_s="$train_s" "${@:4}" 2>&1 | grep -v "^Module"
 else
   echo "unknown mode '$mode'; valid: first bench train resume profile probe" >&2
   exit 2
