@@ -148,4 +148,4 @@ def test_adaptive_patch_follows_the_gated_equation():
     u = final.f_ctx(rel[..., mask])
     eta = torch.sigmoid(final.f_g(torch.cat((c, u), -1)))
     expected = torch.cat((c + eta * final.p_ctx(u), patch[:, :, 40]), -1)
-    torch.testing.assert_close(final(patch), expected)
+    torch.testing.assert_close(final(patch[..., 2], patch[:, :, 40]), expected)

@@ -7,6 +7,7 @@ from deltaloco.models.patch_sampling import (
     centre_relative,
     channels_first,
     patch_offsets,
+    sample_patch_inputs,
     sample_patches_cf,
     sample_points,
     sample_points_reference,
@@ -83,3 +84,22 @@ def test_patch_offsets_layout_and_validation():
         patch_offsets(4, 0.08)
     with pytest.raises(ValueError, match="positive length"):
         patch_offsets(3, 0.0)
+
+
+@pytest.mark.parametrize("size", [3, 9])
+def test_patch_inputs_equal_full_patches_in_value_and_gradient(size):
+    gen = torch.Generator().manual_seed(4)
+    m = channels_first(torch.randn(2, 26, 16, 3, generator=gen, dtype=torch.float64))
+    centres = (torch.rand(2, 6, 2, generator=gen, dtype=torch.float64) - 0.5) * torch.tensor([1.2, 0.5])
+    offsets = patch_offsets(size, 0.08, dtype=torch.float64)
+    a = centres.clone().requires_grad_(True)
+    full = sample_patches_cf(m, a, offsets, LX, LY)
+    b = centres.clone().requires_grad_(True)
+    patch_z, centre_xyz = sample_patch_inputs(m, b, offsets, LX, LY)
+    assert patch_z.shape == (2, 6, size * size) and centre_xyz.shape == (2, 6, 3)
+    torch.testing.assert_close(patch_z, full[..., 2], rtol=0, atol=1e-12)
+    torch.testing.assert_close(centre_xyz, full[:, :, size * size // 2], rtol=0, atol=1e-12)
+    weights = torch.randn(size * size, generator=gen, dtype=torch.float64)
+    ((full[..., 2] * weights).sum() + full[:, :, size * size // 2].pow(2).sum()).backward()
+    ((patch_z * weights).sum() + centre_xyz.pow(2).sum()).backward()
+    torch.testing.assert_close(b.grad, a.grad, rtol=0, atol=1e-10)

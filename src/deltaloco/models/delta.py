@@ -24,7 +24,7 @@ from deltaloco.models.patch_sampling import (
     centre_relative,
     channels_first,
     patch_offsets,
-    sample_patches_cf,
+    sample_patch_inputs,
 )
 
 
@@ -63,7 +63,8 @@ def initial_references(
 
 
 class PatchTokenEncoder(nn.Module):
-    """Terrain token from a ``P x P`` patch: ``[MLP(centre-relative z) ; centre xyz]`` -> ``(..., D)``.
+    """Terrain token from a ``P x P`` patch: ``[MLP(centre-relative z) ; centre xyz]`` -> ``(..., D)``
+    (inputs from :func:`~deltaloco.models.patch_sampling.sample_patch_inputs`).
 
     Used with the shared scout MLP (scout patches and the token patches of layers ``0..L-2``) and, with
     a ``9 x 9`` patch, as the final layer's plain encoder when adaptive patch encoding is off."""
@@ -72,10 +73,9 @@ class PatchTokenEncoder(nn.Module):
         super().__init__()
         self.net = mlp(patch * patch, hidden, embed_dim - 3, activation)
 
-    def forward(self, patch_xyz: torch.Tensor) -> torch.Tensor:
-        """``patch_xyz (B, N, P*P, 3)`` normalised -> token ``(B, N, D)``."""
-        centre = patch_xyz[:, :, patch_xyz.shape[2] // 2]
-        return torch.cat((self.net(centre_relative(patch_xyz[..., 2])), centre), dim=-1)
+    def forward(self, patch_z: torch.Tensor, centre_xyz: torch.Tensor) -> torch.Tensor:
+        """``patch_z (B, N, P*P)`` and ``centre_xyz (B, N, 3)``, normalised -> token ``(B, N, D)``."""
+        return torch.cat((self.net(centre_relative(patch_z)), centre_xyz), dim=-1)
 
 
 class AdaptivePatchEncoder(nn.Module):
@@ -108,14 +108,14 @@ class AdaptivePatchEncoder(nn.Module):
         self.f_g = nn.Linear(2 * feat, 1)
         self.p_ctx = nn.Linear(feat, feat)
 
-    def forward(self, patch_xyz: torch.Tensor) -> torch.Tensor:
-        """``patch_xyz (B, N, P*P, 3)`` normalised -> token ``(B, N, D)``."""
-        rel = centre_relative(patch_xyz[..., 2])
+    def forward(self, patch_z: torch.Tensor, centre_xyz: torch.Tensor) -> torch.Tensor:
+        """``patch_z (B, N, P*P)`` and ``centre_xyz (B, N, 3)``, normalised -> token ``(B, N, D)``."""
+        rel = centre_relative(patch_z)
         c = self.f_c(rel.index_select(-1, self.centre_index))
         u = self.f_ctx(rel.index_select(-1, self.context_index))
         eta = torch.sigmoid(self.f_g(torch.cat((c, u), dim=-1)))
         phi = c + eta * self.p_ctx(u)
-        return torch.cat((phi, patch_xyz[:, :, patch_xyz.shape[2] // 2]), dim=-1)
+        return torch.cat((phi, centre_xyz), dim=-1)
 
 
 class DeformableAttentionLayer(nn.Module):
@@ -331,18 +331,20 @@ class DeltaEncoder(nn.Module):
                 raw = raw + self.offset_scale * torch.tanh(layer.offset(query)).reshape(b, n, 2)
             scout = self.bound_locations(raw)
             if layer.refine is not None:
-                patch = sample_patches_cf(map_cf, scout, self.scout_offsets, g.length_x, g.length_y)
-                pair = torch.cat((query.unsqueeze(1).expand(b, n, query.shape[1]), self.scout(patch)), dim=-1)
+                patch = sample_patch_inputs(map_cf, scout, self.scout_offsets, g.length_x, g.length_y)
+                pair = torch.cat(
+                    (query.unsqueeze(1).expand(b, n, query.shape[1]), self.scout(*patch)), dim=-1
+                )
                 raw = raw + self.offset_scale * torch.tanh(layer.refine(pair))
                 centres = self.bound_locations(raw)
             else:
                 centres = scout
             if index == self.num_layers - 1:
-                patch = sample_patches_cf(map_cf, centres, self.final_offsets, g.length_x, g.length_y)
-                tokens = self.final(patch)
+                patch = sample_patch_inputs(map_cf, centres, self.final_offsets, g.length_x, g.length_y)
+                tokens = self.final(*patch)
             else:
-                patch = sample_patches_cf(map_cf, centres, self.scout_offsets, g.length_x, g.length_y)
-                tokens = self.scout(patch)
+                patch = sample_patch_inputs(map_cf, centres, self.scout_offsets, g.length_x, g.length_y)
+                tokens = self.scout(*patch)
             query, attn = layer.attend(query, tokens.reshape(b, self.num_heads, self.num_points, -1))
             samples.append(centres)
             scouts.append(scout)

@@ -92,6 +92,25 @@ def sample_patches_cf(
     return sample_points_cf(map_cf, centres.unsqueeze(2) + offsets, length_x, length_y)
 
 
+def sample_patch_inputs(
+    map_cf: torch.Tensor, centres: torch.Tensor, offsets: torch.Tensor, length_x: float, length_y: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """What a patch token reads, without sampling the x/y channels at every patch point:
+    ``(patch_z (B, N, P*P), centre_xyz (B, N, C))`` for a channels-first map ``(B, C, H, W)`` whose last
+    channel is the elevation.
+
+    Equal to ``p = sample_patches_cf(...)``'s ``(p[..., -1], p[:, :, P*P // 2])`` (bilinear sampling is
+    per channel, and the middle offset is ``(0, 0)``), with a third of the patch samples and of their
+    backward pass: the patch tensors are the largest ones of DELTA's forward pass.
+    """
+    points = centres.unsqueeze(2) + offsets
+    scale = (2.0 / length_y, 2.0 / length_x)
+    grid = torch.stack((points[..., 1] * scale[0], points[..., 0] * scale[1]), dim=-1)
+    z = F.grid_sample(map_cf[:, -1:], grid, mode="bilinear", padding_mode="border", align_corners=True)
+    centre = sample_points_cf(map_cf, centres.unsqueeze(2), length_x, length_y)[:, :, 0]
+    return z[:, 0], centre
+
+
 def centre_relative(patch_z: torch.Tensor) -> torch.Tensor:
     """Centre-relative elevations of flattened odd patches ``(..., P*P)``: each value minus the centre's."""
     return patch_z - patch_z[..., patch_z.shape[-1] // 2 : patch_z.shape[-1] // 2 + 1]
