@@ -9,6 +9,14 @@ substeps: 4                # physics steps of policy_dt / substeps = 0.0025 s ea
 episode_length_s: 4.0      # [s]
 action_scale: 0.1          # alpha_a [rad per unit action]
 action_clip: 100.0         # |a| bound before scaling (a safety net against NaN-producing actions)
+# MuJoCo (mujoco_warp) solver of newton's SolverMuJoCo: newton solver, implicitfast, pyramidal cones.
+# nconmax / njmax: contacts / constraint rows per world; null = newton's estimate from the model
+# (128 / 1024 for our robot; in use on the training grid: ~8 contacts and <= 40 rows per world).
+solver:
+  iterations: 20
+  ls_iterations: 10
+  nconmax: null
+  njmax: null
 cuda_graph: "off"          # cuda only: "physics" (warp graph per substep) or "step" (whole step in one graph)
 cuda_graph_warmup: 3       # plain steps before capture
 nan_check_interval: 100    # on cuda, check observations for NaN every k steps (every step on cpu)

@@ -48,13 +48,16 @@ if [[ $mode == first || $mode == train ]]; then
     | grep -v "^Module"
 elif [[ $mode == profile || $mode == probe ]]; then
   nvidia-smi -L
-  timeout 170 python tools/gpu/profile_encoder.py --compile 2>&1 | grep -v "^Module" | tee "$out/bench/profile.txt"
-  if [[ $mode == probe ]]; then
-    timeout 170 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
-      --warmup 10 --cuda-graph off step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -12
-    timeout 170 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
+  if [[ $mode == probe ]]; then  # ~520 s in all, so that the call fits 600 s with install.sh
+    timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
       --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
+    timeout 140 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
+      --warmup 10 --cuda-graph off step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -6
+    timeout 80 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
+      --warmup 10 --cuda-graph off --out "$out/bench_njmax" env.solver.njmax=256 2>&1 | grep -v "^Module" | tail -4
   fi
+  left=$((520 - SECONDS)); (( left < 40 )) && left=40
+  timeout $left python tools/gpu/profile_encoder.py --compile 2>&1 | grep -v "^Module" | tee "$out/bench/profile.txt"
   ls -la "$out"/*
   exit 0
 elif [[ $mode == resume ]]; then

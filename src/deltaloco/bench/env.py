@@ -70,11 +70,12 @@ def _write(rows: list[dict], args: argparse.Namespace, device: str, commit: str)
         f"after {args.warmup} warm-up steps. `physics only`: the same number of 4-substep physics steps "
         "without observations, rewards, curriculum or resets (eager; where the rest of the time goes).",
         "",
-        "| map | num_envs | cuda_graph | env-steps/s | physics only (env-steps/s) |",
-        "|---|---:|---|---:|---:|",
+        "| map | num_envs | cuda_graph | overrides | env-steps/s | physics only (env-steps/s) |",
+        "|---|---:|---|---|---:|---:|",
         *[
-            f"| {r['map']} | {r['num_envs']} | {r['cuda_graph']} | {_fmt(r['env_steps_per_s'])} | "
-            f"{_fmt(r.get('physics_steps_per_s'))} |" + (f" {r['error']} |" if r.get("error") else "")
+            f"| {r['map']} | {r['num_envs']} | {r['cuda_graph']} | {' '.join(r.get('overrides', [])) or '—'} | "
+            f"{_fmt(r['env_steps_per_s'])} | {_fmt(r.get('physics_steps_per_s'))} |"
+            + (f" {r['error']} |" if r.get("error") else "")
             for r in rows
         ],
         "",
@@ -97,7 +98,9 @@ def _time_in_subprocess(args: argparse.Namespace, device: str, h: int, w: int, n
             tail = [ln for ln in (proc.stderr + proc.stdout).splitlines() if ln.strip()][-3:]
             return {"env_steps_per_s": None, "error": f"exit {proc.returncode}: {' | '.join(tail)}"[:300]}
     return {
-        k: v for k, v in row.items() if k not in ("num_envs", "map", "cuda_graph", "device", "card", "commit")
+        k: v
+        for k, v in row.items()
+        if k not in ("num_envs", "map", "cuda_graph", "device", "card", "commit", "overrides")
     }
 
 
@@ -150,6 +153,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                     "device": device,
                     "card": device_name(device),
                     "commit": commit,
+                    "overrides": list(args.overrides),
                 }
                 if isolate:
                     row.update(_time_in_subprocess(args, device, h, w, n, mode))

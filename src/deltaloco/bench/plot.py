@@ -66,17 +66,22 @@ def plot_encoders(rows: list[dict], out: Path) -> Path:
 def plot_env(rows: list[dict], out: Path, device_names: str) -> Path:
     """env-steps/s vs num_envs per map and cuda_graph mode; physics-only dashed."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for key in sorted({(r["map"], r["cuda_graph"]) for r in rows}):
-        pts = sorted((r["num_envs"], r) for r in rows if (r["map"], r["cuda_graph"]) == key)
-        pts = [(n, r) for n, r in pts if r.get("env_steps_per_s")]
+
+    def key_of(r: dict) -> tuple[str, str, str]:
+        return r["map"], r["cuda_graph"], " ".join(r.get("overrides", []))
+
+    for key in sorted({key_of(r) for r in rows}):
+        pts = sorted(((r["num_envs"], i, r) for i, r in enumerate(rows) if key_of(r) == key))
+        pts = [(n, r) for n, _, r in pts if r.get("env_steps_per_s")]
         if not pts:
             continue
+        extra = f" {key[2]}" if key[2] else ""
         line = ax.plot([n for n, _ in pts], [r["env_steps_per_s"] for _, r in pts], marker="o",
-                       label=f"{key[0]} cuda_graph={key[1]}")  # fmt: skip
+                       label=f"{key[0]} cuda_graph={key[1]}{extra}")  # fmt: skip
         phys = [(n, r["physics_steps_per_s"]) for n, r in pts if r.get("physics_steps_per_s")]
         if phys:
             ax.plot([n for n, _ in phys], [v for _, v in phys], ls="--", marker=".",
-                    color=line[0].get_color(), label=f"{key[0]} physics only")  # fmt: skip
+                    color=line[0].get_color(), label=f"{key[0]} physics only{extra}")  # fmt: skip
     ax.axhline(ENV_TARGET, color="grey", ls=":", label="target at 4096 envs (issue #4)")
     ax.set_xscale("log", base=2)
     ax.set_xlabel("parallel envs")

@@ -81,6 +81,8 @@ def make_env(
         device=device,
         sim_dt=physics_dt,
         spawn_xy=spawn,
+        # runs made before env.solver existed keep the defaults it was introduced with
+        **(OmegaConf.to_container(e.solver, resolve=True) if e.get("solver") is not None else {}),
     )
     curriculum = hydra.utils.instantiate(
         cfg.curriculum, num_envs=n, terrain_types=list(terrain.type_names), device=device

@@ -50,6 +50,11 @@ class QuadrupedSim:
         spawn_xy: (N, 2) initial base xy [m]; ``None`` puts every robot at the terrain centre.
         contact_force_threshold: force norm [N] above which a contact counts.
         iterations, ls_iterations: MuJoCo constraint-solver and line-search iteration caps.
+        nconmax: contact slots per world (mujoco_warp pools ``nconmax * N`` for all worlds); ``None``:
+            newton's estimate from the model.
+        njmax: constraint rows per world (4 per pyramidal contact, plus joint limits); rows beyond it
+            are dropped for that world. ``None``: newton's estimate. Many solver kernels launch
+            ``N * njmax`` threads per iteration, so an estimate far above the rows in use costs time.
     """
 
     def __init__(
@@ -68,11 +73,19 @@ class QuadrupedSim:
         contact_force_threshold: float = 1.0,
         iterations: int = 20,
         ls_iterations: int = 10,
+        nconmax: int | None = None,
+        njmax: int | None = None,
     ):
         if not sim_dt > 0.0:
             raise ValueError(f"sim_dt must be > 0 [s], got {sim_dt}")
         if not contact_force_threshold >= 0.0:
             raise ValueError(f"contact_force_threshold must be >= 0 [N], got {contact_force_threshold}")
+        for name, value in (("iterations", iterations), ("ls_iterations", ls_iterations)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive int (valid values: 1, 2, ...), got {value!r}")
+        for name, value in (("nconmax", nconmax), ("njmax", njmax)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ValueError(f"{name} must be null (newton's estimate) or a positive int, got {value!r}")
         self.robot = robot
         self.num_envs = int(num_envs)
         self.sim_dt = float(sim_dt)
@@ -99,6 +112,8 @@ class QuadrupedSim:
                 cone="pyramidal",
                 iterations=iterations,
                 ls_iterations=ls_iterations,
+                nconmax=nconmax,
+                njmax=njmax,
             )
             # mujoco_warp caps a geom-heightfield pair at mjMAXCONPAIR (50) contacts, as MuJoCo does,
             # and printf's a warning per pair that overflows; with 2 cm cells only a base, thigh or shank
