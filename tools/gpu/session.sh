@@ -6,7 +6,7 @@
 #   bash tools/gpu/session.sh train  <commit> <train_seconds> [off|physics|step] [hydra overrides...]
 #   bash tools/gpu/session.sh resume <commit> <train_seconds> [overrides: train.compile=...]  # continue
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
-#   bash tools/gpu/session.sh probe  <commit> 0    # profile + env graphs at 4096 + encoder bench (one call)
+#   bash tools/gpu/session.sh probe  <commit> <s>  # encoder bench, env graphs at 4096, njmax, profile in <s>
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
 #   tar --exclude='*.cu' -C /tmp/aot -cJf .warp-aot/aot.tar.xz .   (~4 min on 2 cores, ~8 MB), and carry
@@ -47,17 +47,22 @@ if [[ $mode == first || $mode == train ]]; then
     train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 "${@:5}" 2>&1 \
     | grep -v "^Module"
 elif [[ $mode == profile || $mode == probe ]]; then
+  # probe: the third argument is the seconds this script may take (install.sh comes before it);
+  # a step runs only if its timeout still fits, in this order of importance.
+  budget=$train_s; (( budget <= 0 )) && budget=520
+  fits() { (( SECONDS + $1 <= budget )); }
   nvidia-smi -L
-  if [[ $mode == probe ]]; then  # ~520 s in all, so that the call fits 600 s with install.sh
-    timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
+  if [[ $mode == probe ]]; then
+    fits 150 && timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
       --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
-    timeout 140 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
+    fits 140 && timeout 140 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
       --warmup 10 --cuda-graph off step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -6
-    timeout 80 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
+    fits 80 && timeout 80 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
       --warmup 10 --cuda-graph off --out "$out/bench_njmax" env.solver.njmax=256 2>&1 | grep -v "^Module" | tail -4
   fi
-  left=$((520 - SECONDS)); (( left < 40 )) && left=40
-  timeout $left python tools/gpu/profile_encoder.py --compile 2>&1 | grep -v "^Module" | tee "$out/bench/profile.txt"
+  left=$((budget - SECONDS))
+  (( left >= 40 )) && timeout $left python tools/gpu/profile_encoder.py --compile 2>&1 | grep -v "^Module" \
+    | tee "$out/bench/profile.txt"
   ls -la "$out"/*
   exit 0
 elif [[ $mode == resume ]]; then
