@@ -5,11 +5,11 @@ defaults:
   - map: std
   - terrain: training
   - curriculum: standard
-  - train: default
   - logger: none
   - env: default
   - reward: default
   - robot: raibo_like
+  - train: default   # after env: a train preset may set env.num_envs (train=paper_envs)
   - _self_
 
 seed: 0
