@@ -110,3 +110,10 @@ def test_bad_speed_options_are_refused_before_any_write(tmp_path, override, vali
     with pytest.raises(ValueError, match=f"valid values.*{valid}"):
         train(compose([f"train.runs_dir={runs}", "encoder=mlp", override]))
     assert not runs.exists() or not any(runs.iterdir())
+
+
+def test_paper_envs_preset_sets_the_papers_parallelism_and_stays_overridable():
+    cfg = compose(["train=paper_envs"])
+    assert cfg.env.num_envs == 200 and cfg.train.runner.num_steps_per_env == 400
+    assert compose(["train=paper_envs", "env.num_envs=8"]).env.num_envs == 8
+    assert compose([]).env.num_envs is None  # default: per device (num_envs_cuda / num_envs_cpu)
