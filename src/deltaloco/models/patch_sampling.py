@@ -47,9 +47,13 @@ def sample_points_cf(
     """Bilinear samples of a channels-first map ``(B, C, H, W)`` at ``xy (B, N, M, 2)`` [m, base frame].
 
     Returns ``(B, N, M, C)``."""
+    return _grid_sample(map_cf, xy, length_x, length_y).permute(0, 2, 3, 1)
+
+
+def _grid_sample(map_cf: torch.Tensor, xy: torch.Tensor, length_x: float, length_y: float) -> torch.Tensor:
+    """``grid_sample`` of ``map_cf (B, C, H, W)`` at ``xy (B, N, M, 2)`` [m] -> ``(B, C, N, M)``."""
     grid = torch.stack((xy[..., 1] * (2.0 / length_y), xy[..., 0] * (2.0 / length_x)), dim=-1)
-    out = F.grid_sample(map_cf, grid, mode="bilinear", padding_mode="border", align_corners=True)
-    return out.permute(0, 2, 3, 1)
+    return F.grid_sample(map_cf, grid, mode="bilinear", padding_mode="border", align_corners=True)
 
 
 def sample_points(
@@ -103,12 +107,8 @@ def sample_patch_inputs(
     per channel, and the middle offset is ``(0, 0)``), with a third of the patch samples and of their
     backward pass: the patch tensors are the largest ones of DELTA's forward pass.
     """
-    points = centres.unsqueeze(2) + offsets
-    scale = (2.0 / length_y, 2.0 / length_x)
-    grid = torch.stack((points[..., 1] * scale[0], points[..., 0] * scale[1]), dim=-1)
-    z = F.grid_sample(map_cf[:, -1:], grid, mode="bilinear", padding_mode="border", align_corners=True)
-    centre = sample_points_cf(map_cf, centres.unsqueeze(2), length_x, length_y)[:, :, 0]
-    return z[:, 0], centre
+    z = _grid_sample(map_cf[:, -1:], centres.unsqueeze(2) + offsets, length_x, length_y)[:, 0]
+    return z, sample_points_cf(map_cf, centres.unsqueeze(2), length_x, length_y)[:, :, 0]
 
 
 def centre_relative(patch_z: torch.Tensor) -> torch.Tensor:
