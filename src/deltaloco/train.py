@@ -338,7 +338,7 @@ def train(
         print(f"[deltaloco.train] skip {plan.run_dir}: {plan.reason}", flush=True)
         return plan.run_dir
     try:
-        return _run_planned(plan, cfg, dist, device, (max_wall_s, compile_mode), hydra_output)
+        return _run_planned(plan, cfg, dist, device, max_wall_s, compile_mode, hydra_output)
     finally:
         if dist.world_size > 1 and torch.distributed.is_initialized():
             torch.distributed.destroy_process_group()
@@ -354,12 +354,12 @@ def _run_planned(
     cfg: DictConfig,
     dist: DistEnv,
     device: str,
-    invocation: tuple[float | None, str | None],
+    max_wall_s: float | None,
+    compile_mode: str | None,
     hydra_output: Path | None,
 ) -> Path:
-    """``invocation``: this call's ``(train.max_wall_s, train.compile)``, which a resumed run takes
-    from the caller rather than from its stored config."""
-    max_wall_s, compile_mode = invocation
+    """``max_wall_s`` and ``compile_mode`` are this call's ``train.max_wall_s`` / ``train.compile``,
+    which a resumed run takes from the caller rather than from its stored config."""
     set_matmul_precision(str(cfg.train.get("matmul_precision", "highest")))  # validated before any write
     run_dir, checkpoint, ckpt_it = plan.run_dir, plan.checkpoint, plan.checkpoint_iteration
     status: dict[str, Any] = {}
