@@ -2,9 +2,10 @@
 
 ``python tools/gpu/profile_encoder.py [--encoder delta] [--map 26x16] [--batch 24576] [--compile]``
 times forward + backward of one PPO-sized mini-batch (4096 envs x 24 steps / 4 mini-batches = 24,576
-samples by default), then prints torch.profiler's top operators by device time, the number of
-kernels launched per step and the share of the step's wall time the device was busy (low share:
-launch-bound). With ``--compile`` it also times ``torch.compile(encoder)``.
+samples by default), prints torch.profiler's top operators by device time, the number of kernels
+launched per step and the share of the step's wall time the device was busy (low share: launch-bound),
+then times the step with TF32 matmuls and under bf16 autocast. With ``--compile`` it also times
+``torch.compile(encoder)``.
 """
 
 from __future__ import annotations
@@ -69,6 +70,9 @@ def main() -> None:
     tf32 = _time(encoder, proprio, elevation_map, args.iters)
     print(f"matmul_precision=high (TF32): {tf32 * 1e3:.2f} ms/step ({eager / tf32:.2f}x)", flush=True)
     torch.set_float32_matmul_precision("highest")
+    with torch.autocast("cuda", dtype=torch.bfloat16):
+        bf16 = _time(encoder, proprio, elevation_map, args.iters)
+    print(f"autocast bf16: {bf16 * 1e3:.2f} ms/step ({eager / bf16:.2f}x)", flush=True)
     if args.compile:
         try:
             compiled = torch.compile(encoder)
