@@ -87,14 +87,23 @@ def test_two_iteration_training(tmp_path, encoder):
 
 @needs_env
 @pytest.mark.slow
-def test_resume_continues_after_latest_checkpoint(tmp_path):
+def test_resume_continues_after_latest_checkpoint(tmp_path, monkeypatch):
+    from deltaloco.envs.locomotion_env import LocomotionEnv
+
+    phases = []
+    original = LocomotionEnv.randomize_episode_phase
+    monkeypatch.setattr(
+        LocomotionEnv, "randomize_episode_phase", lambda self: phases.append(1) or original(self)
+    )
     run_dir = train(_smoke(tmp_path, "encoder=mlp", "train.max_iterations=3"))
+    assert phases == []  # a new run with init_at_random_ep_len=false starts every episode at step 0
     # emulate a crash after iteration 1's checkpoint: the last checkpoint and the final state are lost
     (run_dir / "checkpoints" / "model_2.pt").unlink()
     status = json.loads((run_dir / "status.json").read_text())
     write_status(run_dir / "status.json", {**status, "state": "running"})
     resumed = train(compose([f"resume={run_dir}"]))
     assert resumed == run_dir
+    assert phases == [1]  # the resumed envs' episodes are desynchronised, as in the run it continues
     df = _check_metrics(run_dir, 3)
     assert df["env_steps"].is_monotonic_increasing
     assert json.loads((run_dir / "status.json").read_text())["state"] == "finished"

@@ -23,6 +23,8 @@ train:
   # torch.set_float32_matmul_precision: highest (full fp32), high (TF32 matmuls on GPUs that have it),
   # medium (bf16 internally). Changes numerics: part of the experiment, unlike train.compile.
   matmul_precision: highest
+  # true: a new run starts its envs at random points of their first episode (spread time-outs); a
+  # resumed run and the training env after each evaluation always do (LocomotionEnv.randomize_episode_phase)
   init_at_random_ep_len: false
   # Handed to rsl-rl's OnPolicyRunner (deep-copied; rsl-rl pops keys).
   runner:

@@ -434,7 +434,14 @@ def _learn(
     )
     if remaining > 0:
         try:
-            runner.learn(remaining, init_at_random_ep_len=bool(cfg.train.init_at_random_ep_len))
+            # A new env starts every episode at step 0; a resumed run would otherwise have all of them
+            # time out together, unlike the run it continues (the env's method, not rsl-rl's flag, which
+            # replaces the buffer a captured CUDA graph holds).
+            randomize = checkpoint is not None or bool(cfg.train.init_at_random_ep_len)
+            own = getattr(runner.env, "randomize_episode_phase", None)
+            if randomize and own is not None:
+                own()
+            runner.learn(remaining, init_at_random_ep_len=randomize and own is None)
         except WallBudgetReached as stop:
             if runner.logger.writer is not None:
                 runner.logger.stop_logging_writer()

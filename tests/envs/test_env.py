@@ -128,3 +128,50 @@ def test_stage10_evaluation_covers_every_type_with_fewer_envs_than_types(env):
     assert env._fixed_tiles is None  # back in training mode
     capped = evaluate_stage10(env, still, stage=stage, distance=0.0, episodes_per_type=0)
     assert all(v != v for v in capped.values())  # no episode counted: NaN, not a made-up rate
+
+
+def test_randomized_episode_phase_is_judged_on_the_steps_it_lasts(env, monkeypatch):
+    # After randomize_episode_phase every env times out after max - phase steps, and the curriculum
+    # gets that elapsed time, not the full horizon (so its success rule stays fair for the cut episode).
+    env._reset_envs(torch.ones(2, dtype=torch.bool))
+    torch.manual_seed(3)
+    env.randomize_episode_phase()
+    phase = env.episode_length_buf.clone()
+    assert torch.equal(env.episode_start_buf, phase)
+    assert bool(((phase >= 0) & (phase < env.max_episode_length)).all())
+    seen = []
+    original = env.curriculum.end_episodes
+
+    def spy(done, *, episode_time, **kwargs):
+        seen.append((done.clone(), episode_time.clone()))
+        return original(done, episode_time=episode_time, **kwargs)
+
+    monkeypatch.setattr(env.curriculum, "end_episodes", spy)
+    ends = {}
+    for k in range(EPISODE_STEPS):
+        _, _, done, extras = env.step(torch.zeros(2, 12))
+        for i in done.nonzero().flatten().tolist():
+            ends.setdefault(i, (k + 1, bool(extras["time_outs"][i]), float(seen[-1][1][i])))
+    for i, (steps, timed_out, judged_s) in ends.items():
+        if timed_out:
+            assert steps == EPISODE_STEPS - int(phase[i])
+            assert judged_s == pytest.approx(steps * env.policy_dt)
+    assert any(timed_out for _, timed_out, _ in ends.values())
+    # a reset episode starts its own clock at 0 again
+    assert torch.equal(env.episode_start_buf, torch.zeros(2, dtype=torch.long))
+
+
+def test_training_evaluator_leaves_training_episodes_desynchronised(env):
+    # The stage-10 evaluation restarts every env; the evaluator spreads their episode clocks again.
+    from omegaconf import OmegaConf
+
+    from deltaloco.envs.locomotion_env import Stage10Evaluator
+
+    stage = env.tile_lookup.shape[1] - 1
+    cfg = OmegaConf.create({"env": {"eval_stage": stage, "eval_distance": 3.2}})
+    torch.manual_seed(1)
+    rates = Stage10Evaluator(cfg=cfg, env=env)(policy=lambda obs: torch.zeros(env.num_envs, 12))
+    assert set(rates) == set(env.terrain_map.type_names)
+    assert env._fixed_tiles is None
+    assert torch.equal(env.episode_start_buf, env.episode_length_buf)
+    assert bool((env.episode_length_buf > 0).any())  # not all restarted at step 0

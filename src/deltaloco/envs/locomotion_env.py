@@ -124,6 +124,9 @@ class LocomotionEnv(VecEnv):
         self.map_offsets = map_sampler.offsets
 
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=d)
+        self.episode_start_buf = torch.zeros(n, dtype=torch.long, device=d)
+        """``episode_length_buf`` at the start of the current episode ``(N,)`` (0 unless
+        :meth:`randomize_episode_phase` shortened it); the curriculum judges ``length - start`` steps."""
         self.actions = torch.zeros(n, 12, device=d)
         self.prev_actions = torch.zeros_like(self.actions)
         self.prev_prev_actions = torch.zeros_like(self.actions)
@@ -281,7 +284,7 @@ class LocomotionEnv(VecEnv):
         self.failed_buf.copy_(failed)
         self.time_out_buf.copy_(timed_out)
         self.done_buf.copy_(done)
-        episode_time = self.episode_length_buf.float() * self.policy_dt
+        episode_time = (self.episode_length_buf - self.episode_start_buf).float() * self.policy_dt
         displacement = self.base_pos_w[:, :2] - self.start_pos_w[:, :2]
         if self._fixed_tiles is None:
             success = self.curriculum.end_episodes(
@@ -340,9 +343,21 @@ class LocomotionEnv(VecEnv):
         self.q_des.copy_(torch.where(m1, self.q_nom.expand(n, 12), self.q_des))
         self.prev_q_des.copy_(torch.where(m1, self.q_nom.expand(n, 12), self.prev_q_des))
         self.episode_length_buf.masked_fill_(mask, 0)
+        self.episode_start_buf.masked_fill_(mask, 0)
         self.forward_travel.masked_fill_(mask, 0.0)
         self.start_pos_w.copy_(torch.where(m1, pos, self.start_pos_w))
         self._refresh_state()
+
+    def randomize_episode_phase(self) -> None:
+        """Desynchronise the episodes in flight: every env's episode clock jumps to a uniform step in
+        ``[0, max_episode_length)``, so time-outs (and curriculum updates) are spread over the next episode
+        length instead of all coming at once. Each env's current episode is then judged by the curriculum
+        on the steps it actually lasts (``episode_start_buf``). In place (CUDA-graph safe); used at the
+        start of a run (``train.init_at_random_ep_len``), on resume and after a training-time
+        evaluation, which restart every env together."""
+        phase = torch.randint(0, int(self.max_episode_length), (self.num_envs,), device=self.device)
+        self.episode_length_buf.copy_(phase)
+        self.episode_start_buf.copy_(phase)
 
     # --- observations --------------------------------------------------------------------------------
 
@@ -446,4 +461,6 @@ class Stage10Evaluator:
         self.distance = float(cfg.env.eval_distance)
 
     def __call__(self, *, policy: Any, iteration: int | None = None) -> dict[str, float]:
-        return evaluate_stage10(self.env, policy, stage=self.stage, distance=self.distance)
+        rates = evaluate_stage10(self.env, policy, stage=self.stage, distance=self.distance)
+        self.env.randomize_episode_phase()  # the evaluation restarted every training episode together
+        return rates
