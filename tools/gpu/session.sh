@@ -7,6 +7,7 @@
 #   bash tools/gpu/session.sh resume <commit> <train_seconds> [overrides: train.compile=...]  # continue
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
 #   bash tools/gpu/session.sh probe  <commit> <s>  # encoder bench, env graphs at 4096, njmax, profile in <s>
+#   bash tools/gpu/session.sh benchtrain <commit> <s>  # encoder bench, then resume with the rest of <s>
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
 #   tar --exclude='*.cu' -C /tmp/aot -cJf .warp-aot/aot.tar.xz .   (~4 min on 2 cores, ~8 MB), and carry
@@ -67,8 +68,17 @@ elif [[ $mode == profile || $mode == probe ]]; then
   exit 0
 elif [[ $mode == resume ]]; then
   python -m deltaloco.train resume=$run train.max_wall_s="$train_s" "${@:4}" 2>&1 | grep -v "^Module"
+elif [[ $mode == benchtrain ]]; then
+  # the encoder benchmark at all four maps, then resume the run with what is left of <s> seconds
+  # (90 s kept for building the env, the first iteration and the last checkpoint)
+  nvidia-smi -L
+  timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
+    --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
+  left=$((train_s - SECONDS - 90))
+  echo "resuming with train.max_wall_s=$left"
+  python -m deltaloco.train resume=$run train.max_wall_s="$left" "${@:4}" 2>&1 | grep -v "^Module"
 else
-  echo "unknown mode '$mode'; valid: first bench train resume profile probe" >&2
+  echo "unknown mode '$mode'; valid: first bench train resume benchtrain profile probe" >&2
   exit 2
 fi
 for f in metrics.csv status.json config.yaml; do cp "$run/$f" "$out/run/" 2>/dev/null; done
