@@ -23,12 +23,16 @@ if [[ -f .warp-aot/aot.tar.xz && ! -f .warp-cache/.aot-unpacked ]]; then
   mkdir -p .warp-cache && tar -xJf .warp-aot/aot.tar.xz -C .warp-cache && touch .warp-cache/.aot-unpacked
 fi
 run=runs/gpu/delta-26x16-standard-s0
+# forward+backward throughput of every encoder at the four map sizes of issue #2 (150 s at most)
+encoder_bench() {
+  timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
+    --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
+}
 if [[ $mode == first || $mode == bench ]]; then
   nvidia-smi -L
   timeout 240 python -m deltaloco.bench env --device cuda --num-envs 4096 1024 8192 --map 41x25 --steps 50 \
     --warmup 10 --cuda-graph off physics step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -20
-  timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 \
-    | grep -v "^Module" | tail -40
+  encoder_bench
   # train with the fastest env.cuda_graph mode that worked at 4096 envs (off if none was measured)
   graph=$(python - "$out/bench/env.json" <<'PY'
 import json, sys
@@ -54,8 +58,7 @@ elif [[ $mode == profile || $mode == probe ]]; then
   fits() { (( SECONDS + $1 <= budget )); }
   nvidia-smi -L
   if [[ $mode == probe ]]; then
-    fits 150 && timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
-      --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
+    fits 150 && encoder_bench
     fits 140 && timeout 140 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
       --warmup 10 --cuda-graph off step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -6
     fits 80 && timeout 80 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
@@ -72,8 +75,7 @@ elif [[ $mode == benchtrain ]]; then
   # the encoder benchmark at all four maps, then resume the run with what is left of <s> seconds
   # (90 s kept for building the env, the first iteration and the last checkpoint)
   nvidia-smi -L
-  timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
-    --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
+  encoder_bench
   left=$((train_s - SECONDS - 90))
   echo "resuming with train.max_wall_s=$left"
   python -m deltaloco.train resume=$run train.max_wall_s="$left" "${@:4}" 2>&1 | grep -v "^Module"
