@@ -161,17 +161,72 @@ def test_randomized_episode_phase_is_judged_on_the_steps_it_lasts(env, monkeypat
     assert torch.equal(env.episode_start_buf, torch.zeros(2, dtype=torch.long))
 
 
-def test_training_evaluator_leaves_training_episodes_desynchronised(env):
-    # The stage-10 evaluation restarts every env; the evaluator spreads their episode clocks again.
+def _rollout(env, actions, seed):
+    torch.manual_seed(seed)
+    out = []
+    for a in actions:
+        obs, rew, done, extras = env.step(a)
+        out.append((obs["policy"], obs["critic"], rew, done, extras["time_outs"]))
+    return out
+
+
+def test_training_evaluator_restores_the_training_state_exactly(env):
+    # The stage-10 evaluation resets every env onto other tiles with other commands and friction draws;
+    # afterwards training must continue bit for bit as if it had not run (episodes in flight, rsl-rl's obs).
     from omegaconf import OmegaConf
 
     from deltaloco.envs.locomotion_env import Stage10Evaluator
 
+    torch.manual_seed(2)
+    for _ in range(EPISODE_STEPS // 2):
+        env.step(torch.randn(2, 12))
+    torch.manual_seed(4)
+    env.randomize_episode_phase()
+    env.step(torch.randn(2, 12))
+    state = env.save_state()
+    env.load_state(
+        state
+    )  # both branches below start with MuJoCo's warm start cleared, as a restore leaves it
+    before = {k: v.clone() for k, v in _state_tensors(env).items()}
+    ptrs = {k: v.data_ptr() for k, v in _state_tensors(env).items()}
+    obs_before, friction_before = env.get_observations(), env.sim.dof_frictionloss().clone()
+    actions = [torch.randn(2, 12) for _ in range(EPISODE_STEPS)]  # crosses time-outs and resets
+    expected = _rollout(env, actions, seed=7)
+
+    env.load_state(state)
     stage = env.tile_lookup.shape[1] - 1
     cfg = OmegaConf.create({"env": {"eval_stage": stage, "eval_distance": 3.2}})
-    torch.manual_seed(1)
-    rates = Stage10Evaluator(cfg=cfg, env=env)(policy=lambda obs: torch.zeros(env.num_envs, 12))
-    assert set(rates) == set(env.terrain_map.type_names)
-    assert env._fixed_tiles is None
-    assert torch.equal(env.episode_start_buf, env.episode_length_buf)
-    assert bool((env.episode_length_buf > 0).any())  # not all restarted at step 0
+    seen_tiles = set()
+
+    def still(obs):
+        seen_tiles.update(env.tile_index.tolist())
+        return torch.zeros(env.num_envs, 12)
+
+    rates = Stage10Evaluator(cfg=cfg, env=env)(policy=still)
+    assert set(rates) == set(env.terrain_map.type_names) and env._fixed_tiles is None
+    assert seen_tiles >= set(env.tile_lookup[:, stage, 0].tolist())  # it really moved the envs
+    after = _state_tensors(env)
+    assert {k: v.data_ptr() for k, v in after.items()} == ptrs  # restored in place (CUDA-graph safe)
+    assert [k for k in before if not torch.equal(before[k], after[k])] == []
+    assert torch.equal(env.sim.dof_frictionloss(), friction_before)
+    for group in ("policy", "critic"):
+        assert torch.equal(env.get_observations()[group], obs_before[group])
+    got = _rollout(env, actions, seed=7)
+    for k, (e, g) in enumerate(zip(expected, got)):
+        for name, a, b in zip(("policy obs", "critic obs", "reward", "done", "time_out"), e, g):
+            assert torch.equal(a, b), f"step {k}: {name} differs after the evaluation"
+    assert any(bool(e[3].any()) for e in expected)  # the compared steps include episode ends
+
+
+def test_state_cannot_be_loaded_or_saved_in_evaluation_mode(env):
+    state = env.save_state()
+    env.set_eval_mode(True, tiles=env.tile_lookup[:2, -1, 0])
+    try:
+        with pytest.raises(RuntimeError, match="evaluation mode"):
+            env.load_state(state)
+        with pytest.raises(RuntimeError, match="evaluation mode"):
+            env.save_state()
+    finally:
+        env.set_eval_mode(False)
+    env.load_state(state)
+    assert torch.equal(env.episode_length_buf, state.tensors[("", "episode_length_buf")])

@@ -20,6 +20,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from deltaloco.envs.commands import CommandSampler
+from deltaloco.envs.env_state import EnvState, load_state, save_state
 from deltaloco.envs.observations import ProprioNoise, build_observations, check_finite, proprioception
 from deltaloco.envs.rewards import RewardManager
 from deltaloco.envs.terminations import TerminationManager
@@ -154,6 +155,10 @@ class LocomotionEnv(VecEnv):
         self.failed_buf = torch.zeros(n, dtype=torch.bool, device=d)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=d)
         self.success_buf = torch.zeros(n, dtype=torch.bool, device=d)
+        self.joint_friction = torch.zeros(n, 12, device=d)
+        """Each env's joint Coulomb friction of this episode ``(N, 12)`` [N m] (drawn at reset)."""
+        self.foot_friction = torch.zeros(n, device=d)
+        """Each env's foot-terrain sliding friction coefficient of this episode ``(N,)`` (drawn at reset)."""
         self._fixed_tiles: torch.Tensor | None = None
         self._refresh_state()
         self._reset_envs(torch.ones(n, dtype=torch.bool, device=d))
@@ -331,13 +336,19 @@ class LocomotionEnv(VecEnv):
             joint_pos=jpos,
             joint_vel=torch.zeros(n, 12, device=d),
         )
+        m1 = mask[:, None]
         lo, hi = self.joint_friction_range
-        self.sim.set_joint_friction(mask, lo + (hi - lo) * torch.rand(n, 12, device=d))
+        self.joint_friction.copy_(
+            torch.where(m1, lo + (hi - lo) * torch.rand(n, 12, device=d), self.joint_friction)
+        )
+        self.sim.set_joint_friction(mask, self.joint_friction)
         lo, hi = self.foot_friction_range
-        self.sim.set_friction(mask, lo + (hi - lo) * torch.rand(n, device=d))
+        self.foot_friction.copy_(
+            torch.where(mask, lo + (hi - lo) * torch.rand(n, device=d), self.foot_friction)
+        )
+        self.sim.set_friction(mask, self.foot_friction)
         self.command_sampler.resample(mask)
         self.map_noise.reset(mask)
-        m1 = mask[:, None]
         for buf in (self.actions, self.prev_actions, self.prev_prev_actions, self.stance_time):
             buf.masked_fill_(m1, 0.0)
         self.q_des.copy_(torch.where(m1, self.q_nom.expand(n, 12), self.q_des))
@@ -353,11 +364,19 @@ class LocomotionEnv(VecEnv):
         ``[0, max_episode_length)``, so time-outs (and curriculum updates) are spread over the next episode
         length instead of all coming at once. Each env's current episode is then judged by the curriculum
         on the steps it actually lasts (``episode_start_buf``). In place (CUDA-graph safe); used at the
-        start of a run (``train.init_at_random_ep_len``), on resume and after a training-time
-        evaluation, which restart every env together."""
+        start of a run (``train.init_at_random_ep_len``) and on resume, which start every env together."""
         phase = torch.randint(0, int(self.max_episode_length), (self.num_envs,), device=self.device)
         self.episode_length_buf.copy_(phase)
         self.episode_start_buf.copy_(phase)
+
+    def save_state(self) -> EnvState:
+        """An in-memory copy of the training state (simulator, friction draws, every buffer, last observation)
+        for :meth:`load_state`; see :mod:`deltaloco.envs.env_state`."""
+        return save_state(self)
+
+    def load_state(self, state: EnvState) -> None:
+        """Restore a :meth:`save_state` copy in place (CUDA-graph safe); the env must be in training mode."""
+        load_state(self, state)
 
     # --- observations --------------------------------------------------------------------------------
 
@@ -461,6 +480,10 @@ class Stage10Evaluator:
         self.distance = float(cfg.env.eval_distance)
 
     def __call__(self, *, policy: Any, iteration: int | None = None) -> dict[str, float]:
-        rates = evaluate_stage10(self.env, policy, stage=self.stage, distance=self.distance)
-        self.env.randomize_episode_phase()  # the evaluation restarted every training episode together
-        return rates
+        # The evaluation takes the env over; training continues exactly where it stopped (the episodes in
+        # flight, and the observation rsl-rl holds, stay valid).
+        state = self.env.save_state()
+        try:
+            return evaluate_stage10(self.env, policy, stage=self.stage, distance=self.distance)
+        finally:
+            self.env.load_state(state)
