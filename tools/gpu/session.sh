@@ -6,7 +6,7 @@
 #   bash tools/gpu/session.sh train  <commit> <train_seconds> [off|physics|step] [hydra overrides...]
 #   bash tools/gpu/session.sh resume <commit> <train_seconds> [overrides: train.compile=...]  # continue
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
-#   bash tools/gpu/session.sh probe  <commit> <s>  # encoder bench, env graphs at 4096, njmax, profile in <s>
+#   bash tools/gpu/session.sh probe  <commit> <s>  # physics trace, encoder bench, env graphs at 4096, njmax, profile in <s>
 #   bash tools/gpu/session.sh benchtrain <commit> <s>  # encoder bench, then resume with the rest of <s>
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
@@ -58,6 +58,9 @@ elif [[ $mode == profile || $mode == probe ]]; then
   fits() { (( SECONDS + $1 <= budget )); }
   nvidia-smi -L
   if [[ $mode == probe ]]; then
+    # where the physics substep goes (MuJoCo Warp's event trace) and how full njmax/nconmax are
+    fits 90 && timeout 90 python tools/gpu/profile_physics.py --num-envs 4096 --out "$out/bench" 2>&1 \
+      | grep -v "^Module" | tee "$out/bench/physics_profile.txt"
     fits 150 && encoder_bench
     fits 140 && timeout 140 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
       --warmup 10 --cuda-graph off step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -6
