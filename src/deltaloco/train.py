@@ -51,6 +51,7 @@ INVOCATION_KEYS = (
     "train.max_wall_s",
     "train.print_every",
     "train.compile",
+    "env.cuda_graph",
     "train.runs_dir",
     "train.run_name",
 )
@@ -254,15 +255,16 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def build_env(cfg: DictConfig, device: str):  # noqa: ANN201 - an rsl-rl VecEnv
-    """The VecEnv of ``deltaloco.envs.make_env(cfg, device)``."""
+def build_env(cfg: DictConfig, device: str, cuda_graph: str | None = None):  # noqa: ANN201 - an rsl-rl VecEnv
+    """The VecEnv of ``deltaloco.envs.make_env(cfg, device)`` (``cuda_graph``: this invocation's
+    ``env.cuda_graph``, None: the config's)."""
     from deltaloco import envs
 
     if not hasattr(envs, "make_env"):
         raise RuntimeError(
             "deltaloco.envs has no make_env(cfg, device); the environment package is incomplete"
         )
-    return envs.make_env(cfg, device)
+    return envs.make_env(cfg, device, cuda_graph=cuda_graph)
 
 
 def build_evaluator(cfg: DictConfig, env: Any, device: str):  # noqa: ANN201
@@ -323,6 +325,7 @@ def train(
     compile_mode = cfg.train.get("compile")
     if compile_mode is not None and compile_mode not in COMPILE_MODES:
         raise ValueError(f"unknown train.compile {compile_mode!r}; valid values: null, {list(COMPILE_MODES)}")
+    cuda_graph = cfg.env.get("cuda_graph") if "env" in cfg else None
     resume = cfg.get("resume")
     if resume:
         plan, cfg = _resume_plan(str(resume))
@@ -338,7 +341,7 @@ def train(
         print(f"[deltaloco.train] skip {plan.run_dir}: {plan.reason}", flush=True)
         return plan.run_dir
     try:
-        return _run_planned(plan, cfg, dist, device, max_wall_s, compile_mode, hydra_output)
+        return _run_planned(plan, cfg, dist, device, max_wall_s, compile_mode, cuda_graph, hydra_output)
     finally:
         if dist.world_size > 1 and torch.distributed.is_initialized():
             torch.distributed.destroy_process_group()
@@ -356,10 +359,12 @@ def _run_planned(
     device: str,
     max_wall_s: float | None,
     compile_mode: str | None,
+    cuda_graph: str | None,
     hydra_output: Path | None,
 ) -> Path:
-    """``max_wall_s`` and ``compile_mode`` are this call's ``train.max_wall_s`` / ``train.compile``,
-    which a resumed run takes from the caller rather than from its stored config."""
+    """``max_wall_s``, ``compile_mode`` and ``cuda_graph`` are this call's ``train.max_wall_s`` /
+    ``train.compile`` / ``env.cuda_graph``, which a resumed run takes from the caller rather than from its
+    stored config."""
     set_matmul_precision(str(cfg.train.get("matmul_precision", "highest")))  # validated before any write
     run_dir, checkpoint, ckpt_it = plan.run_dir, plan.checkpoint, plan.checkpoint_iteration
     status: dict[str, Any] = {}
@@ -379,11 +384,12 @@ def _run_planned(
             host=socket.gethostname(),
             pid=os.getpid(),
             world_size=dist.world_size,
+            cuda_graph=str(cuda_graph if cuda_graph is not None else cfg.env.get("cuda_graph")),
         )
         write_status(run_dir / "status.json", status)
     _seed_everything(int(cfg.seed) + max(ckpt_it + 1, 0) + RANK_SEED_STRIDE * dist.rank)
 
-    env = build_env(cfg, device)
+    env = build_env(cfg, device, cuda_graph)
     runner = DeltaRunner(
         env,
         rsl_rl_config(cfg),

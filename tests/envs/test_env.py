@@ -230,3 +230,34 @@ def test_state_cannot_be_loaded_or_saved_in_evaluation_mode(env):
         env.set_eval_mode(False)
     env.load_state(state)
     assert torch.equal(env.episode_length_buf, state.tensors[("", "episode_length_buf")])
+
+
+def test_physics_graph_is_bit_identical_to_eager_stepping_on_the_cpu(env):
+    # env.cuda_graph=physics (the CPU default) replays warp's recorded launch list of one substep instead
+    # of running newton's and mujoco_warp's host code: the same numbers, through contacts, falls, resets.
+    assert env.cuda_graph_mode == "physics"
+    for _ in range(env.cuda_graph_warmup + 1):
+        env.step(torch.zeros(2, 12))
+    graph = env.sim.graph
+    assert graph is not None  # captured after the warm-up
+    state = env.save_state()
+    torch.manual_seed(5)
+    actions = [3.0 * torch.randn(2, 12) for _ in range(2 * EPISODE_STEPS)]
+    env.load_state(state)
+    replayed = _rollout(env, actions, seed=9)
+    env.sim.graph = None  # eager substeps
+    try:
+        env.load_state(state)
+        eager = _rollout(env, actions, seed=9)
+    finally:
+        env.sim.graph = graph
+    assert sum(int(r[3].sum()) for r in eager) >= 2  # episode ends (and resets) inside the comparison
+    for k, (e, g) in enumerate(zip(eager, replayed)):
+        for name, a, b in zip(("policy obs", "critic obs", "reward", "done", "time_out"), e, g):
+            assert torch.equal(a, b), f"step {k}: {name} differs between the replayed and the eager substep"
+
+
+def test_whole_step_graph_needs_cuda():
+    cfg = compose(["env.cuda_graph=step"])
+    with pytest.raises(ValueError, match="'step' needs a cuda device.*'off', 'physics'"):
+        make_env(cfg, "cpu", num_envs=1)

@@ -4,10 +4,10 @@
 #   bash tools/gpu/session.sh first  <commit> <train_seconds>   # benches + a new DELTA 26x16 run
 #   bash tools/gpu/session.sh bench  <commit> 0                 # benches only
 #   bash tools/gpu/session.sh train  <commit> <train_seconds> [off|physics|step] [hydra overrides...]
-#   bash tools/gpu/session.sh resume <commit> <train_seconds> [overrides: train.compile=...]  # continue
+#   bash tools/gpu/session.sh resume <commit> <train_seconds> [overrides: env.cuda_graph=, train.compile=]
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
 #   bash tools/gpu/session.sh probe  <commit> <s>  # physics trace, encoder bench, env graphs at 4096, njmax, profile in <s>
-#   bash tools/gpu/session.sh benchtrain <commit> <s>  # encoder bench, then resume with the rest of <s>
+#   bash tools/gpu/session.sh benchtrain <commit> <s>  # env + encoder bench, then resume with the rest of <s>
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
 #   tar --exclude='*.cu' -C /tmp/aot -cJf .warp-aot/aot.tar.xz .   (~4 min on 2 cores, ~8 MB), and carry
@@ -28,13 +28,9 @@ encoder_bench() {
   timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
     --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
 }
-if [[ $mode == first || $mode == bench ]]; then
-  nvidia-smi -L
-  timeout 240 python -m deltaloco.bench env --device cuda --num-envs 4096 1024 8192 --map 41x25 --steps 50 \
-    --warmup 10 --cuda-graph off physics step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -20
-  encoder_bench
-  # train with the fastest env.cuda_graph mode that worked at 4096 envs (off if none was measured)
-  graph=$(python - "$out/bench/env.json" <<'PY'
+# the fastest env.cuda_graph mode that worked at 4096 envs in $out/bench/env.json (off if none was measured)
+best_graph() {
+  python - "$out/bench/env.json" <<'PY'
 import json, sys
 try:
     rows = [r for r in json.load(open(sys.argv[1])) if r["num_envs"] == 4096 and r.get("env_steps_per_s")]
@@ -42,7 +38,13 @@ except OSError:
     rows = []
 print(max(rows, key=lambda r: r["env_steps_per_s"])["cuda_graph"] if rows else "off")
 PY
-)
+}
+if [[ $mode == first || $mode == bench ]]; then
+  nvidia-smi -L
+  timeout 240 python -m deltaloco.bench env --device cuda --num-envs 4096 1024 8192 --map 41x25 --steps 50 \
+    --warmup 10 --cuda-graph off physics step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -20
+  encoder_bench
+  graph=$(best_graph)
   [[ $mode == bench ]] && { ls -la "$out"/*; exit 0; }
 fi
 if [[ $mode == first || $mode == train ]]; then
@@ -75,13 +77,22 @@ elif [[ $mode == profile || $mode == probe ]]; then
 elif [[ $mode == resume ]]; then
   python -m deltaloco.train resume=$run train.max_wall_s="$train_s" "${@:4}" 2>&1 | grep -v "^Module"
 elif [[ $mode == benchtrain ]]; then
-  # the encoder benchmark at all four maps, then resume the run with what is left of <s> seconds
-  # (90 s kept for building the env, the first iteration and the last checkpoint)
+  # the env at 4096 envs in its three execution modes (each in its own process), the encoder benchmark at
+  # all four maps, then the run resumed with the fastest mode and what is left of <s> seconds (90 s kept
+  # for building the env, the first iteration and the last checkpoint; no resume under 120 s)
   nvidia-smi -L
+  timeout 210 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
+    --warmup 10 --cuda-graph off physics step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -8
   encoder_bench
+  graph=$(best_graph)
   left=$((train_s - SECONDS - 90))
-  echo "resuming with train.max_wall_s=$left"
-  python -m deltaloco.train resume=$run train.max_wall_s="$left" "${@:4}" 2>&1 | grep -v "^Module"
+  if (( left >= 120 )); then
+    echo "resuming with env.cuda_graph=$graph train.max_wall_s=$left"
+    python -m deltaloco.train resume=$run env.cuda_graph="$graph" train.max_wall_s="$left" "${@:4}" 2>&1 \
+      | grep -v "^Module"
+  else
+    echo "no time left to resume ($left s); fastest env.cuda_graph: $graph"
+  fi
 else
   echo "unknown mode '$mode'; valid: first bench train resume benchtrain profile probe" >&2
   exit 2

@@ -116,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         nargs="+",
         default=["off"],
         choices=["off", "physics", "step"],
-        help="env.cuda_graph modes to time (cuda only for physics/step)",
+        help="env.cuda_graph modes to time (step: cuda only)",
     )
     ap.add_argument(
         "--isolate",

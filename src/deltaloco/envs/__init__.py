@@ -49,7 +49,12 @@ def _robot_cfg(cfg: DictConfig) -> Any:
 
 
 def make_env(
-    cfg: DictConfig, device: str, *, num_envs: int | None = None, terrain: Any = None
+    cfg: DictConfig,
+    device: str,
+    *,
+    num_envs: int | None = None,
+    terrain: Any = None,
+    cuda_graph: str | None = None,
 ) -> LocomotionEnv:
     """Build the :class:`LocomotionEnv` of a composed config on ``device``.
 
@@ -58,6 +63,8 @@ def make_env(
         device: ``"cpu"`` or ``"cuda[:k]"``.
         num_envs: overrides :func:`default_num_envs`.
         terrain: a prebuilt ``TerrainMap`` (default: ``build_training_grid(cfg.terrain, seed=cfg.seed)``).
+        cuda_graph: overrides ``env.cuda_graph`` (how the step is executed, not what it computes: a resumed
+            run takes the resuming command's).
     """
     import hydra.utils
 
@@ -127,7 +134,7 @@ def make_env(
         spawn_height=float(robot.nominal_base_height) + float(e.spawn_clearance),
         nan_check_interval=int(e.nan_check_interval),
         debug=bool(e.debug),
-        cuda_graph=e.cuda_graph,  # old run configs stored a bool
+        cuda_graph=e.cuda_graph if cuda_graph is None else cuda_graph,  # old run configs stored a bool
         cuda_graph_warmup=int(e.cuda_graph_warmup),
         cfg=container,
         device=device,

@@ -4,9 +4,10 @@ One policy step (``step``): ``q_des = q_nom + action_scale * a``; 4 physics subs
 state is re-read and the reward terms accumulated; terminations; reward composition; curriculum update
 and masked reset of the finished envs (moved to their next (type, stage) tile); observations. Nothing
 in the step synchronises with the host (masks, ``torch.where``; the NaN check runs only every
-``nan_check_interval`` steps on cuda). ``cuda_graph`` (cuda only) after ``cuda_graph_warmup`` eager steps:
-``"physics"`` replays each physics substep as the simulator's warp CUDA graph (torch part eager);
-``"step"`` captures the whole training step (4 substeps with warp's kernels fork-joined into torch's
+``nan_check_interval`` steps on cuda). ``cuda_graph`` after ``cuda_graph_warmup`` eager steps:
+``"physics"`` replays each physics substep as the simulator's warp graph (torch part eager; a CUDA graph on
+cuda, warp's recorded launch list on the CPU, bit-identical to eager stepping and free of the Python
+overhead of newton's and mujoco_warp's host code); ``"step"`` (cuda only) captures the whole training step (4 substeps with warp's kernels fork-joined into torch's
 capture stream, rewards, terminations, curriculum, resets, observations) into one torch CUDA graph.
 Evaluation mode always runs eagerly. See docs/environment.md.
 """
@@ -82,8 +83,10 @@ class LocomotionEnv(VecEnv):
         cuda_graph = {False: "off", True: "step"}.get(cuda_graph, cuda_graph)  # type: ignore[call-overload]
         if cuda_graph not in modes:
             raise ValueError(f"cuda_graph={cuda_graph!r}; valid: {', '.join(modes)}")
-        if cuda_graph != "off" and self.device.type != "cuda":
-            raise ValueError(f"cuda_graph={cuda_graph!r} needs a cuda device, got {self.device}; use 'off'")
+        if cuda_graph == "step" and self.device.type != "cuda":
+            raise ValueError(
+                f"cuda_graph='step' needs a cuda device, got {self.device}; valid on it: 'off', 'physics'"
+            )
         self.sim, self.terrain_map, self.terrain, self.curriculum = sim, terrain, height_query, curriculum
         self.rewards, self.terminations, self.command_sampler = rewards, terminations, commands
         self.map_sampler, self.map_noise, self.proprio_noise = map_sampler, map_noise, proprio_noise
