@@ -17,11 +17,11 @@ solver:
   ls_iterations: 10
   nconmax: null
   njmax: null
-# "off", "physics" (each substep replayed as a warp graph: a CUDA graph on cuda, warp's launch list on the
-# CPU, bit-identical and ~2x faster there) or "step" (cuda only: the whole step in one CUDA graph).
-# Belongs to the invocation: a resumed run takes the resuming command's. cuda stays "off" until
-# "physics" has been measured on a GPU (docs/environment.md).
-cuda_graph: ${by_device:${device},off,physics}
+# "off", "physics" (each substep replayed as a warp graph: a CUDA graph on cuda, 3.4x faster than "off" at
+# 4096 envs on an H100; warp's launch list on the CPU, bit-identical and ~2x faster there) or "step"
+# (cuda only: the whole step in one CUDA graph; not yet captured on a GPU). Belongs to the invocation:
+# a resumed run takes the resuming command's. See docs/environment.md.
+cuda_graph: physics
 cuda_graph_warmup: 3       # plain steps before capture
 nan_check_interval: 100    # on cuda, check observations for NaN every k steps (every step on cpu)
 debug: false               # true: NaN check every step on every device

@@ -261,3 +261,27 @@ def test_whole_step_graph_needs_cuda():
     cfg = compose(["env.cuda_graph=step"])
     with pytest.raises(ValueError, match="'step' needs a cuda device.*'off', 'physics'"):
         make_env(cfg, "cpu", num_envs=1)
+
+
+def test_the_step_builds_no_tensor_from_host_data(env, monkeypatch):
+    # torch.tensor / torch.as_tensor of Python data on cuda is a host-to-device copy, which a CUDA graph
+    # capture (env.cuda_graph=step) refuses ("Cannot copy between CPU and CUDA tensors during CUDA graph
+    # capture", H100, ced68d0): the step, episode ends and resets included, must not call them.
+    calls = []
+
+    def refuse(name, original):
+        def fn(data, *args, **kwargs):
+            if isinstance(data, (list, tuple, int, float, bool)):  # host data (warp's own wrapping is not)
+                calls.append(name)
+                raise AssertionError(f"torch.{name}({data!r}) inside the step")
+            return original(data, *args, **kwargs)
+
+        return fn
+
+    env.step(torch.zeros(2, 12))
+    monkeypatch.setattr(torch, "tensor", refuse("tensor", torch.tensor))
+    monkeypatch.setattr(torch, "as_tensor", refuse("as_tensor", torch.as_tensor))
+    for _ in range(EPISODE_STEPS + 2):  # crosses a time-out, the curriculum update and a reset
+        env._static_actions.copy_(torch.randn(2, 12))
+        env._step_impl()
+    assert calls == []

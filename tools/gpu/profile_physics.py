@@ -11,7 +11,9 @@ physics substeps. It prints, per substep:
   constraint rows per world (``nefc``: mean, max) against ``njmax``, and solver iterations per world
   (``solver_niter``: mean, max) against the cap.
 
-With ``--out DIR`` it also writes ``DIR/physics_profile.json``. Runs on the CPU too (counts and wall time
+The trace's split is only indicative: ``event_scope`` walks the Python stack at every scope, so tracing
+inflates the host time inside every scope (on an H100 at 4096 envs a substep took 57 ms traced against
+~19 ms untraced). With ``--out DIR`` it also writes ``DIR/physics_profile.json``. Runs on the CPU too (counts and wall time
 only: CUDA events are needed for the trace).
 """
 

@@ -60,14 +60,16 @@ def summarise(run_dir: Path) -> dict:
 
 
 def learning_curve(metrics: pd.DataFrame, out: Path, *, title: str) -> Path:
-    """Mean stage and success EMA per terrain vs iterations (left) and env steps (right)."""
+    """Mean stage and success EMA per terrain vs iterations (left) and env steps (right); a third row with
+    the mean episode length [policy steps] and the linear-velocity tracking reward per step, which move
+    long before the curriculum does."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     terrains = _terrains(metrics)
-    fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharey="row")
+    fig, axes = plt.subplots(3, 2, figsize=(13, 11), sharey="row")
     for col, x_key, x_label in ((0, "iteration", "iteration"), (1, "env_steps", "env steps")):
         x = pd.to_numeric(metrics[x_key])
         for t in terrains:
@@ -75,9 +77,19 @@ def learning_curve(metrics: pd.DataFrame, out: Path, *, title: str) -> Path:
             if f"curriculum/success_ema/{t}" in metrics:
                 axes[1, col].plot(x, metrics[f"curriculum/success_ema/{t}"], label=t)
         axes[0, col].plot(x, metrics["curriculum/mean_stage"], "k--", lw=2, label="mean")
-        axes[1, col].set_xlabel(x_label)
+        if "episode_length" in metrics:
+            axes[2, col].plot(
+                x, pd.to_numeric(metrics["episode_length"], errors="coerce"), label="episode length"
+            )
+        track = "Reward/lin_vel_tracking"
+        if track in metrics:
+            twin = axes[2, col].twinx()
+            twin.plot(x, pd.to_numeric(metrics[track], errors="coerce"), color="tab:red", label="v tracking")
+            twin.set_ylabel("lin. velocity tracking reward / step", color="tab:red")
+        axes[2, col].set_xlabel(x_label)
     axes[0, 0].set_ylabel("curriculum stage (1..10)")
     axes[1, 0].set_ylabel("success rate (EMA over episodes)")
+    axes[2, 0].set_ylabel("mean episode length [policy steps]")
     axes[0, 1].legend(loc="upper left", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()

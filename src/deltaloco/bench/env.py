@@ -114,9 +114,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument(
         "--cuda-graph",
         nargs="+",
-        default=["off"],
+        default=["physics"],
         choices=["off", "physics", "step"],
-        help="env.cuda_graph modes to time (step: cuda only)",
+        help="env.cuda_graph modes to time (default: the training default, physics; step: cuda only; "
+        "off also times the physics alone)",
     )
     ap.add_argument(
         "--isolate",

@@ -163,6 +163,9 @@ class LocomotionEnv(VecEnv):
         self.foot_friction = torch.zeros(n, device=d)
         """Each env's foot-terrain sliding friction coefficient of this episode ``(N,)`` (drawn at reset)."""
         self._fixed_tiles: torch.Tensor | None = None
+        # made once: a tensor built from host data inside the step is a host-to-device copy, which a CUDA
+        # graph capture refuses
+        self._gravity_w = torch.tensor([0.0, 0.0, -1.0], device=d)
         self._refresh_state()
         self._reset_envs(torch.ones(n, dtype=torch.bool, device=d))
         self._obs = self._compute_observations()
@@ -176,8 +179,9 @@ class LocomotionEnv(VecEnv):
         self.base_lin_vel_w = s.root_lin_vel_w
         self.base_lin_vel_b = quat_rotate_inverse(self.base_quat_w, s.root_lin_vel_w)
         self.base_ang_vel_b = quat_rotate_inverse(self.base_quat_w, s.root_ang_vel_w)
-        gravity = torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(self.num_envs, 3)
-        self.projected_gravity = quat_rotate_inverse(self.base_quat_w, gravity)
+        self.projected_gravity = quat_rotate_inverse(
+            self.base_quat_w, self._gravity_w.expand(self.num_envs, 3)
+        )
         self.joint_pos, self.joint_vel, self.joint_torque = s.joint_pos, s.joint_vel, s.joint_torque
         self.foot_pos_w, self.foot_vel_w = s.foot_pos_w, s.foot_vel_w
         self.foot_contact = s.foot_contact
