@@ -81,9 +81,10 @@ elif [[ $mode == benchtrain ]]; then
   # all four maps, then the run resumed with the fastest mode and what is left of <s> seconds (90 s kept
   # for building the env, the first iteration and the last checkpoint; no resume under 120 s)
   nvidia-smi -L
+  # BENCH_MODES="physics step" BENCH_ENCODERS=0 when those numbers are already in results/
   timeout 210 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
-    --warmup 10 --cuda-graph off physics step --out "$out/bench" 2>&1 | grep -v "^Module" | tail -8
-  encoder_bench
+    --warmup 10 --cuda-graph ${BENCH_MODES:-off physics step} --out "$out/bench" 2>&1 | grep -v "^Module" | tail -8
+  [[ ${BENCH_ENCODERS:-1} == 1 ]] && encoder_bench
   graph=$(best_graph)
   left=$((train_s - SECONDS - 90))
   if (( left >= 120 )); then
