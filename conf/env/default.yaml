@@ -17,6 +17,7 @@ solver:
   ls_iterations: 10
   nconmax: null
   njmax: null
+  warn_linesearch: false   # true: mujoco_warp prints when a world's line search hits ls_iterations
 # "off", "physics" (each substep replayed as a warp graph: a CUDA graph on cuda, 3.4x faster than "off" at
 # 4096 envs on an H100; warp's launch list on the CPU, bit-identical and ~2x faster there) or "step"
 # (cuda only: the whole step in one CUDA graph; not yet captured on a GPU). Belongs to the invocation:

@@ -34,9 +34,20 @@ def test_foot_and_joint_friction_are_per_env(flat_sim: QuadrupedSim, robot):
     sim.set_joint_friction(everyone, torch.full((n, 12), robot.joint_friction))
 
 
-def test_heightfield_overflow_print_is_off_but_other_warnings_stay(flat_sim: QuadrupedSim):
+def test_heightfield_and_linesearch_prints_are_off_but_capacity_warnings_stay(flat_sim: QuadrupedSim, robot):
     import mujoco_warp as mjw
+    import numpy as np
 
     flags = int(flat_sim.solver.mjw_model.opt.warn_overflow)
     assert flags & int(mjw.OverflowType.HFIELD) == 0
-    assert flags & int(mjw.OverflowType.LS_ITERATIONS)  # the solver's own warnings are kept
+    assert flags & int(mjw.OverflowType.LS_ITERATIONS) == 0  # off by default (floods GPU logs early on)
+    assert flags & int(mjw.OverflowType.NEFC)  # running out of constraint rows is still reported
+    loud = QuadrupedSim(
+        robot=robot,
+        heights=np.zeros((21, 21), dtype=np.float32),
+        resolution=0.05,
+        origin=(-0.5, -0.5),
+        num_envs=1,
+        warn_linesearch=True,
+    )
+    assert int(loud.solver.mjw_model.opt.warn_overflow) & int(mjw.OverflowType.LS_ITERATIONS)

@@ -55,6 +55,9 @@ class QuadrupedSim:
         njmax: constraint rows per world (4 per pyramidal contact, plus joint limits); rows beyond it
             are dropped for that world. ``None``: newton's estimate. Many solver kernels launch
             ``N * njmax`` threads per iteration, so an estimate far above the rows in use costs time.
+        warn_linesearch: keep mujoco_warp's printf when a world's line search hits ``ls_iterations``
+            (off by default: early in training, with near-random actions, it fires every few steps and
+            buries the progress lines of a GPU log; the step itself is unchanged either way).
     """
 
     def __init__(
@@ -75,6 +78,7 @@ class QuadrupedSim:
         ls_iterations: int = 10,
         nconmax: int | None = None,
         njmax: int | None = None,
+        warn_linesearch: bool = False,
     ):
         if not sim_dt > 0.0:
             raise ValueError(f"sim_dt must be > 0 [s], got {sim_dt}")
@@ -120,7 +124,10 @@ class QuadrupedSim:
             # lying on the ground overflows (a failure or undesired-contact state), and thousands of
             # worlds flood the log. The cap itself stays; only its print is turned off.
             mjw_opt = self.solver.mjw_model.opt
-            mjw_opt.warn_overflow = int(mjw_opt.warn_overflow) & ~int(mjw.OverflowType.HFIELD)
+            quiet = int(mjw.OverflowType.HFIELD)
+            if not warn_linesearch:
+                quiet |= int(mjw.OverflowType.LS_ITERATIONS)
+            mjw_opt.warn_overflow = int(mjw_opt.warn_overflow) & ~quiet
             self.state = self.model.state()
             self.control = self.model.control()
             newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
