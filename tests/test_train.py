@@ -106,8 +106,35 @@ def test_resume_continues_after_latest_checkpoint(tmp_path, monkeypatch):
     assert phases == [1]  # the resumed envs' episodes are desynchronised, as in the run it continues
     df = _check_metrics(run_dir, 3)
     assert df["env_steps"].is_monotonic_increasing
-    assert json.loads((run_dir / "status.json").read_text())["state"] == "finished"
+    final = json.loads((run_dir / "status.json").read_text())
+    assert final["state"] == "finished"
     assert (run_dir / "checkpoints" / "model_2.pt").is_file()
+    # both processes are on record: the first trained 0..1 (its iteration 2 was lost), the resume 2..
+    segments = final["segments"]
+    assert [(seg["first_iteration"], seg.get("last_iteration")) for seg in segments] == [(0, 1), (2, None)]
+    assert all(seg["device"] == "cpu" and seg["commit"] == final["commit"] for seg in segments)
+
+
+def test_segments_keep_every_machine_and_drop_discarded_stretches():
+    from deltaloco.train import record_segment
+
+    # a status.json from before segments existed: its fields become segment 0
+    status = {"commit": "aaa", "device_name": "H200", "device": "cuda", "started": "t0", "iteration": 15}
+    record_segment(status, first_iteration=16, fields={"commit": "bbb", "device_name": "H100"})
+    record_segment(status, first_iteration=57, fields={"commit": "bbb", "device_name": "H100"})
+    got = [
+        (s["first_iteration"], s.get("last_iteration"), s["commit"], s["device_name"])
+        for s in status["segments"]
+    ]
+    assert got == [(0, 15, "aaa", "H200"), (16, 56, "bbb", "H100"), (57, None, "bbb", "H100")]
+    # resuming from an older checkpoint (iteration 30) drops the segment whose iterations were discarded
+    record_segment(status, first_iteration=31, fields={"commit": "ccc", "device_name": "cpu"})
+    got = [(s["first_iteration"], s.get("last_iteration"), s["commit"]) for s in status["segments"]]
+    assert got == [(0, 15, "aaa"), (16, 30, "bbb"), (31, None, "ccc")]
+    # a new run starts with one segment and invents none
+    fresh = {}
+    record_segment(fresh, first_iteration=0, fields={"commit": "ddd"})
+    assert [(s["first_iteration"], s["commit"]) for s in fresh["segments"]] == [(0, "ddd")]
 
 
 @pytest.mark.parametrize(

@@ -303,6 +303,31 @@ def _follower_plan(cfg: DictConfig, choices: Mapping[str, str] | None) -> RunPla
     return RunPlan("resume", path, "follower", checkpoint, it)
 
 
+SEGMENT_KEYS = ("device", "device_name", "commit", "host", "world_size", "cuda_graph")
+"""What ``status.json`` records per process that trained a run (its top-level copies are the latest's)."""
+
+
+def record_segment(status: dict[str, Any], *, first_iteration: int, fields: Mapping[str, Any]) -> None:
+    """Append this process to ``status["segments"]``, the provenance of every stretch of a run.
+
+    A run resumed on other machines or at other commits keeps, per segment, ``first_iteration``,
+    ``last_iteration`` (set when the next segment starts; the last segment's end is ``status["iteration"]``),
+    ``started`` and the :data:`SEGMENT_KEYS`. Segments whose iterations a resume from an older checkpoint
+    discarded are dropped, an overlapping one is cut at ``first_iteration - 1``. A ``status.json`` written
+    before segments existed gets its one earlier segment from the top-level fields about to be replaced.
+    """
+    segments = [dict(seg) for seg in status.get("segments", [])]
+    if not segments and first_iteration > 0 and status.get("commit") is not None:
+        old = {k: status[k] for k in SEGMENT_KEYS if k in status}
+        segments.append({"first_iteration": 0, "started": status.get("started"), **old})
+    segments = [seg for seg in segments if int(seg.get("first_iteration", 0)) < first_iteration]
+    if segments:
+        segments[-1]["last_iteration"] = first_iteration - 1
+    now = time.strftime("%Y-%m-%dT%H:%M:%S")
+    segments.append({"first_iteration": int(first_iteration), "started": now, **fields})
+    status["segments"] = segments
+
+
 def _start_run_dir(plan: RunPlan, cfg: DictConfig, hydra_output: Path | None) -> tuple[MetricsTable, dict]:
     """Create (or, for ``restart``, reset in place) the run directory of a new run (rank 0 only)."""
     plan.run_dir.mkdir(parents=True, exist_ok=plan.action == "restart")
@@ -376,16 +401,16 @@ def _run_planned(
             status.update(state="running", resumed_from=str(checkpoint.relative_to(run_dir)))
         else:
             metrics, status = _start_run_dir(plan, cfg, hydra_output)
-        status.update(
-            run_name=run_dir.name,
-            device=device,
-            device_name=device_name(device),
-            commit=git_commit(),
-            host=socket.gethostname(),
-            pid=os.getpid(),
-            world_size=dist.world_size,
-            cuda_graph=str(cuda_graph if cuda_graph is not None else cfg.env.get("cuda_graph")),
-        )
+        here = {
+            "device": device,
+            "device_name": device_name(device),
+            "commit": git_commit(),
+            "host": socket.gethostname(),
+            "world_size": dist.world_size,
+            "cuda_graph": str(cuda_graph if cuda_graph is not None else cfg.env.get("cuda_graph")),
+        }
+        record_segment(status, first_iteration=max(ckpt_it + 1, 0), fields=here)
+        status.update(run_name=run_dir.name, pid=os.getpid(), **here)
         write_status(run_dir / "status.json", status)
     _seed_everything(int(cfg.seed) + max(ckpt_it + 1, 0) + RANK_SEED_STRIDE * dist.rank)
 

@@ -56,6 +56,9 @@ def summarise(run_dir: Path) -> dict:
         "final_stage": {t: _last(metrics, f"curriculum/stage/{t}") for t in terrains},
         "final_success_ema": {t: _last(metrics, f"curriculum/success_ema/{t}") for t in terrains},
         "final_eval_sr": {c.split("/", 1)[1]: _last(metrics, c) for c in evals} or None,
+        # every process that trained the run (card, commit, iterations), when status.json has them
+        "segments": status.get("segments"),
+        "cards": sorted({s.get("device_name") for s in status.get("segments", [])} - {None}) or None,
     }
 
 
