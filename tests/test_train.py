@@ -116,7 +116,7 @@ def test_resume_continues_after_latest_checkpoint(tmp_path, monkeypatch):
 
 
 def test_segments_keep_every_machine_and_drop_discarded_stretches():
-    from deltaloco.train import record_segment
+    from deltaloco.rl.logging import record_segment
 
     # a status.json from before segments existed: its fields become segment 0
     status = {"commit": "aaa", "device_name": "H200", "device": "cuda", "started": "t0", "iteration": 15}

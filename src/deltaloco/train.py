@@ -37,7 +37,7 @@ from omegaconf import DictConfig, OmegaConf
 from deltaloco.config import conf_dir, resolve_device
 from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.provenance import device_name, git_commit
-from deltaloco.rl.logging import MetricsTable, read_status, write_status
+from deltaloco.rl.logging import MetricsTable, read_status, record_segment, write_status
 from deltaloco.rl.runner import DeltaRunner, WallBudgetReached, latest_checkpoint
 
 IF_EXISTS = ("new", "skip_or_resume")
@@ -301,31 +301,6 @@ def _follower_plan(cfg: DictConfig, choices: Mapping[str, str] | None) -> RunPla
     except FileNotFoundError:
         return RunPlan("new", path, "follower")
     return RunPlan("resume", path, "follower", checkpoint, it)
-
-
-SEGMENT_KEYS = ("device", "device_name", "commit", "host", "world_size", "cuda_graph")
-"""What ``status.json`` records per process that trained a run (its top-level copies are the latest's)."""
-
-
-def record_segment(status: dict[str, Any], *, first_iteration: int, fields: Mapping[str, Any]) -> None:
-    """Append this process to ``status["segments"]``, the provenance of every stretch of a run.
-
-    A run resumed on other machines or at other commits keeps, per segment, ``first_iteration``,
-    ``last_iteration`` (set when the next segment starts; the last segment's end is ``status["iteration"]``),
-    ``started`` and the :data:`SEGMENT_KEYS`. Segments whose iterations a resume from an older checkpoint
-    discarded are dropped, an overlapping one is cut at ``first_iteration - 1``. A ``status.json`` written
-    before segments existed gets its one earlier segment from the top-level fields about to be replaced.
-    """
-    segments = [dict(seg) for seg in status.get("segments", [])]
-    if not segments and first_iteration > 0 and status.get("commit") is not None:
-        old = {k: status[k] for k in SEGMENT_KEYS if k in status}
-        segments.append({"first_iteration": 0, "started": status.get("started"), **old})
-    segments = [seg for seg in segments if int(seg.get("first_iteration", 0)) < first_iteration]
-    if segments:
-        segments[-1]["last_iteration"] = first_iteration - 1
-    now = time.strftime("%Y-%m-%dT%H:%M:%S")
-    segments.append({"first_iteration": int(first_iteration), "started": now, **fields})
-    status["segments"] = segments
 
 
 def _start_run_dir(plan: RunPlan, cfg: DictConfig, hydra_output: Path | None) -> tuple[MetricsTable, dict]:

@@ -7,8 +7,9 @@ in the step synchronises with the host (masks, ``torch.where``; the NaN check ru
 ``nan_check_interval`` steps on cuda). ``cuda_graph`` after ``cuda_graph_warmup`` eager steps:
 ``"physics"`` replays each physics substep as the simulator's warp graph (torch part eager; a CUDA graph on
 cuda, warp's recorded launch list on the CPU, bit-identical to eager stepping and free of the Python
-overhead of newton's and mujoco_warp's host code); ``"step"`` (cuda only) captures the whole training step (4 substeps with warp's kernels fork-joined into torch's
-capture stream, rewards, terminations, curriculum, resets, observations) into one torch CUDA graph.
+overhead of newton's and mujoco_warp's host code); ``"step"`` (cuda only) captures the whole training step
+(4 substeps with warp's kernels fork-joined into torch's capture stream, rewards, terminations,
+curriculum, resets, observations) into one torch CUDA graph.
 Evaluation mode always runs eagerly. See docs/environment.md.
 """
 
