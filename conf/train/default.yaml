@@ -24,7 +24,8 @@ train:
   # medium (bf16 internally). Changes numerics: part of the experiment, unlike train.compile.
   matmul_precision: highest
   # true: a new run starts its envs at random points of their first episode (spread time-outs); a
-  # resumed run and the training env after each evaluation always do (LocomotionEnv.randomize_episode_phase)
+  # resumed run always does (LocomotionEnv.randomize_episode_phase). A training-time evaluation instead
+  # restores the training env exactly (LocomotionEnv.save_state / load_state).
   init_at_random_ep_len: false
   # Handed to rsl-rl's OnPolicyRunner (deep-copied; rsl-rl pops keys).
   runner:
