@@ -8,6 +8,8 @@
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
 #   bash tools/gpu/session.sh probe  <commit> <s>  # physics trace, encoder bench, env graphs at 4096, njmax, profile in <s>
 #   bash tools/gpu/session.sh benchtrain <commit> <s>  # env + encoder bench, then resume with the rest of <s>
+#     (BENCH_MODES="physics step": env modes to bench; BENCH_ENCODERS=0: skip the encoder bench;
+#      PROFILE_ENCODER=1: profile DELTA's training step first and resume compiled if that is >= 1.3x faster)
 # Everything worth keeping is copied under $OUT (bench/ and run/).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
 #   tar --exclude='*.cu' -C /tmp/aot -cJf .warp-aot/aot.tar.xz .   (~4 min on 2 cores, ~8 MB), and carry
@@ -86,11 +88,19 @@ elif [[ $mode == benchtrain ]]; then
     --warmup 10 --cuda-graph ${BENCH_MODES:-off physics step} --out "$out/bench" 2>&1 | grep -v "^Module" | tail -8
   [[ ${BENCH_ENCODERS:-1} == 1 ]] && encoder_bench
   graph=$(best_graph)
+  # PROFILE_ENCODER=1: time DELTA's mini-batch step eager / TF32 / bf16 / torch.compile first, and resume
+  # with train.compile=default if the compiled step was at least 1.3x faster (compile changes no numbers)
+  compile=()
+  if [[ ${PROFILE_ENCODER:-0} == 1 ]]; then
+    timeout 150 python tools/gpu/profile_encoder.py --compile 2>&1 | grep -v "^Module" | tee "$out/bench/profile.txt"
+    ratio=$(grep -oP 'torch.compile: .*, \K[0-9.]+(?=x eager)' "$out/bench/profile.txt")
+    [[ -n $ratio ]] && awk "BEGIN{exit !($ratio >= 1.3)}" && compile=(train.compile=default)
+  fi
   left=$((train_s - SECONDS - 90))
   if (( left >= 120 )); then
-    echo "resuming with env.cuda_graph=$graph train.max_wall_s=$left"
-    python -m deltaloco.train resume=$run env.cuda_graph="$graph" train.max_wall_s="$left" "${@:4}" 2>&1 \
-      | grep -v "^Module"
+    echo "resuming with env.cuda_graph=$graph ${compile[*]} train.max_wall_s=$left"
+    python -m deltaloco.train resume=$run env.cuda_graph="$graph" "${compile[@]}" train.max_wall_s="$left" \
+      "${@:4}" 2>&1 | grep -v "^Module"
   else
     echo "no time left to resume ($left s); fastest env.cuda_graph: $graph"
   fi
