@@ -110,5 +110,7 @@ def test_settings_read_from_run_configs(runs_root):
     t = build_settings(load_runs(runs_root), compose_fallback=False)
     assert t.cell("L / D", "value").text == "3 / 64"  # from conf/encoder/delta.yaml via the runs
     assert t.cell("Map extent (m)", "value").text == "2.0×1.2"
+    # d_p is no config key: the observation layout's length; n_j counts robot.joint_names.
+    assert t.cell("d_p / n_j", "value").text == "48 / 12"
     # No 41x25 DELTA run and no fallback: the high-res shape is unknown, so the row is "—".
     assert t.cell("(H×W×C) std / high", "value").text == "—"

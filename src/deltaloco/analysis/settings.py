@@ -14,6 +14,7 @@ from deltaloco.analysis import paper
 from deltaloco.analysis.paper import PaperValue
 from deltaloco.analysis.render import Cell, Column, Table
 from deltaloco.analysis.runs import RunSet
+from deltaloco.obs_layout import PROPRIO_DIM
 
 STD_MAP = "26x16"
 HIGH_MAP = "41x25"
@@ -107,9 +108,10 @@ def _enc(cfg, *names):
 
 
 def _proprio_dim(cfg) -> str | None:
-    # Read from the config only: importing deltaloco.envs for its constant would pull in torch and
-    # rsl-rl (seconds) just to print a table.
-    return _fmt(find_leaf(cfg, ("proprio_dim", "num_proprio", "d_p")))
+    # A config key if one names it, else the observation layout of the code (torch-free module): the
+    # composed config does not hold it, since the env assembles p from fixed terms.
+    found = find_leaf(cfg, ("proprio_dim", "num_proprio", "d_p"))
+    return _fmt(found) if found is not None else str(PROPRIO_DIM)
 
 
 def _num_joints(cfg) -> str | None:

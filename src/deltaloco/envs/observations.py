@@ -16,17 +16,7 @@ from collections.abc import Mapping
 import torch
 from tensordict import TensorDict
 
-PROPRIO_TERMS: tuple[tuple[str, int], ...] = (
-    ("projected_gravity", 3),
-    ("base_ang_vel_b", 3),
-    ("base_lin_vel_b", 3),
-    ("joint_pos_rel", 12),
-    ("joint_vel", 12),
-    ("prev_q_des_rel", 12),
-    ("command", 3),
-)
-PROPRIO_DIM = sum(n for _, n in PROPRIO_TERMS)
-assert PROPRIO_DIM == 48
+from deltaloco.obs_layout import PROPRIO_TERMS
 
 
 def term_slices(num_cells: int) -> list[tuple[str, slice]]:

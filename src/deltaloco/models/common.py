@@ -8,8 +8,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-PROPRIO_DIM = 48
-"""Length of the proprioceptive observation ``p`` (docs/architecture.md, observation layout)."""
+from deltaloco.obs_layout import PROPRIO_DIM
 
 ACTIVATIONS: dict[str, Callable[[], nn.Module]] = {
     "elu": nn.ELU,
