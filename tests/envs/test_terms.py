@@ -9,13 +9,13 @@ import torch
 from deltaloco.envs import rewards, terminations
 from deltaloco.envs.commands import CommandSampler
 from deltaloco.envs.observations import (
-    PROPRIO_DIM,
     NonFiniteObservationError,
     ProprioNoise,
     build_observations,
     check_finite,
     proprioception,
 )
+from deltaloco.obs_layout import PROPRIO_DIM
 
 N = 3
 
@@ -187,7 +187,7 @@ def test_proprioception_order_and_observation_groups():
         command=torch.full((n, 3), 7.0),
     )
     p = proprioception(**parts)
-    assert p.shape == (n, PROPRIO_DIM)
+    assert p.shape == (n, PROPRIO_DIM) and PROPRIO_DIM == 48  # the paper's d_p
     expect = [1.0] * 3 + [2.0] * 3 + [3.0] * 3 + [4.0] * 12 + [5.0] * 12 + [6.0] * 12 + [7.0] * 3
     assert p[0].tolist() == expect
     m = torch.zeros(n, 26, 16, 3)
