@@ -127,6 +127,7 @@ def test_segments_keep_every_machine_and_drop_discarded_stretches():
         for s in status["segments"]
     ]
     assert got == [(0, 15, "aaa", "H200"), (16, 56, "bbb", "H100"), (57, None, "bbb", "H100")]
+    assert [s.get("reconstructed", False) for s in status["segments"]] == [True, False, False]
     # resuming from an older checkpoint (iteration 30) drops the segment whose iterations were discarded
     record_segment(status, first_iteration=31, fields={"commit": "ccc", "device_name": "cpu"})
     got = [(s["first_iteration"], s.get("last_iteration"), s["commit"]) for s in status["segments"]]

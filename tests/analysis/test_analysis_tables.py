@@ -74,6 +74,32 @@ def test_efficiency_iteration_time_and_relative_speed(runs_root):
     assert t.cell("DELTA 41x25", "relative_speed").display().startswith("—")
 
 
+@pytest.mark.parametrize(
+    "first_segment",
+    [
+        {"device_name": "NVIDIA H200"},  # another card
+        {"device_name": "NVIDIA H100", "reconstructed": True},  # legacy status.json: card not known
+    ],
+)
+def test_efficiency_times_a_resumed_run_on_its_last_card_only(tmp_path, first_segment):
+    metrics = metrics_frame([0.5, 0.5])  # iterations 0..99, plain ones 2 s
+    metrics.loc[metrics["iteration"] < 50, "time_iter_s"] += 8.0  # the first stretch ran elsewhere: 10 s
+    segments = [
+        {"first_iteration": 0, "last_iteration": 49, **first_segment},
+        {"first_iteration": 50, "device_name": "NVIDIA H100"},
+    ]
+    make_run(tmp_path, "r", encoder="delta", metrics=metrics, status={"segments": segments})
+    t = build_efficiency(load_runs(tmp_path), flops_fn=_no_flops)
+    cell = t.cell("DELTA 26x16", "iter_time_s")
+    assert cell.mean == pytest.approx(2.0)
+    assert any("50 of 100 iterations trained on NVIDIA H100" in t.footnotes[k - 1] for k in cell.notes)
+    # without segments every iteration counts: 48 plain ones of 10 s (0 checkpoints, 49 evaluates) and 49 of 2 s
+    make_run(tmp_path / "old", "r", encoder="delta", metrics=metrics)
+    assert build_efficiency(load_runs(tmp_path / "old"), flops_fn=_no_flops).cell(
+        "DELTA 26x16", "iter_time_s"
+    ).mean == pytest.approx((48 * 10 + 49 * 2) / 97)
+
+
 def test_efficiency_flops_from_flops_module(runs_root):
     pytest.importorskip("deltaloco.flops")
     t = build_efficiency(load_runs(runs_root))

@@ -180,6 +180,37 @@ class Run:
         return None if val in (None, "auto") else str(val)
 
     @functools.cached_property
+    def timed(self) -> tuple[pd.DataFrame, str | None, str | None]:
+        """``(metrics rows, card, note)`` whose wall-clock times compare: timings only compare on one card.
+
+        Without ``status.json`` ``segments`` every row and :attr:`device`. With them, the rows trained on
+        the card of the last segment, leaving out a ``reconstructed`` segment (its card is only that of
+        the last process before segments existed) when a recorded one exists on that card; ``note`` says
+        how many iterations were kept when some were left out (else None).
+        """
+        segments = self.status.get("segments") or []
+        if not segments or "iteration" not in self.metrics:
+            return self.metrics, self.device, None
+        card = segments[-1].get("device_name")
+        on_card = [g for g in segments if g.get("device_name") == card]
+        recorded = [g for g in on_card if not g.get("reconstructed")]
+        keep = recorded or on_card
+        end = int(self.status.get("iteration", self.metrics["iteration"].max()))
+        it = self.metrics["iteration"]
+        mask = pd.Series(False, index=self.metrics.index)
+        for g in keep:
+            last = g.get("last_iteration")
+            mask |= (it >= int(g["first_iteration"])) & (it <= (end if last is None else int(last)))
+        rows = self.metrics[mask]
+        note = None
+        if len(rows) < len(self.metrics):
+            note = (
+                f"{self.name}: timed over the {len(rows)} of {len(self.metrics)} iterations trained on {card}"
+                + (" in recorded segments" if recorded and len(recorded) < len(on_card) else "")
+            )
+        return rows, card, note
+
+    @functools.cached_property
     def latest_evals(self) -> pd.DataFrame:
         """:func:`latest_evals` of this run's evals (computed once)."""
         return latest_evals(self.evals)

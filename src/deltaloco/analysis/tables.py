@@ -261,8 +261,8 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
     ]
     t = Table("efficiency", "Encoder FLOPs and wall-clock training efficiency", "Encoder / map", [], cols)
     base_runs = runset.select(encoder="AME", map_tag=STD_MAP)
-    base = agg.seed_stats(agg.mean_iteration_time(r.metrics) for r in base_runs)
-    devices = sorted({r.device for r in runset.runs if r.device})
+    base = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in base_runs)
+    devices = sorted({r.timed[1] for r in runset.runs if r.timed[1]})
     for map_tag in (STD_MAP, HIGH_MAP):
         for enc in ("AME", "DELTA"):
             row = f"{enc} {map_tag}"
@@ -280,14 +280,14 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
             t.cells[(row, "iter_time_s")] = seed_cell(
                 t,
                 runs,
-                lambda r: (agg.mean_iteration_time(r.metrics), None),
+                lambda r: (agg.mean_iteration_time(r.timed[0]), r.timed[2]),
                 what=what,
                 paper_value=pv["iter_time_s"],
                 scale=1.0,
                 decimals=3,
             )
             rc = Cell(paper=pv["relative_speed"], decimals=2)
-            it = agg.seed_stats(agg.mean_iteration_time(r.metrics) for r in runs)
+            it = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in runs)
             if it.n and base.n:
                 rc.mean, rc.n = base.mean / it.mean, it.n
             else:
@@ -298,7 +298,8 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
     t.note(
         "Mean iteration time excludes iterations that evaluated or checkpointed; relative speed is "
         f"mean iteration time of AME {STD_MAP} over that of the row (ratio of seed means). Runs of any "
-        "curriculum are pooled. Paper: RaiSim on an RTX 4060; ours on: " + (", ".join(devices) or "unknown")
+        "curriculum are pooled; a run resumed on several cards is timed on its last card only. Paper: RaiSim "
+        "on an RTX 4060; ours on: " + (", ".join(devices) or "unknown")
     )
     return t
 

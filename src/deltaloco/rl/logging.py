@@ -176,12 +176,16 @@ def record_segment(status: dict[str, Any], *, first_iteration: int, fields: Mapp
     ``last_iteration`` (set when the next segment starts; the last segment's end is ``status["iteration"]``),
     ``started`` and the :data:`SEGMENT_KEYS`. Segments whose iterations a resume from an older checkpoint
     discarded are dropped, an overlapping one is cut at ``first_iteration - 1``. A ``status.json`` written
-    before segments existed gets its one earlier segment from the top-level fields about to be replaced.
+    before segments existed gets its one earlier segment from the top-level fields about to be replaced,
+    marked ``reconstructed: true``: those fields are the last earlier process's, so iterations that an
+    even earlier process trained (on another card, at another commit) are attributed to it too.
     """
     segments = [dict(seg) for seg in status.get("segments", [])]
     if not segments and first_iteration > 0 and status.get("commit") is not None:
         old = {k: status[k] for k in SEGMENT_KEYS if k in status}
-        segments.append({"first_iteration": 0, "started": status.get("started"), **old})
+        segments.append(
+            {"first_iteration": 0, "started": status.get("started"), **old, "reconstructed": True}
+        )
     segments = [seg for seg in segments if int(seg.get("first_iteration", 0)) < first_iteration]
     if segments:
         segments[-1]["last_iteration"] = first_iteration - 1
