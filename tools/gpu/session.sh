@@ -30,7 +30,8 @@ encoder_bench() {
   timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
     --maps 26x16 41x25 81x49 161x97 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -30
 }
-# the fastest env.cuda_graph mode that worked at 4096 envs in $out/bench/env.json (off if none was measured)
+# the fastest env.cuda_graph mode that worked at 4096 envs in $out/bench/env.json (physics, the default, if
+# none was measured)
 best_graph() {
   python - "$out/bench/env.json" <<'PY'
 import json, sys
@@ -38,7 +39,7 @@ try:
     rows = [r for r in json.load(open(sys.argv[1])) if r["num_envs"] == 4096 and r.get("env_steps_per_s")]
 except OSError:
     rows = []
-print(max(rows, key=lambda r: r["env_steps_per_s"])["cuda_graph"] if rows else "off")
+print(max(rows, key=lambda r: r["env_steps_per_s"])["cuda_graph"] if rows else "physics")
 PY
 }
 if [[ $mode == first || $mode == bench ]]; then
@@ -84,8 +85,10 @@ elif [[ $mode == benchtrain ]]; then
   # for building the env, the first iteration and the last checkpoint; no resume under 120 s)
   nvidia-smi -L
   # BENCH_MODES="physics step" BENCH_ENCODERS=0 when those numbers are already in results/
-  timeout 210 python -m deltaloco.bench env --device cuda --num-envs 4096 --map 41x25 --steps 50 \
-    --warmup 10 --cuda-graph ${BENCH_MODES:-off physics step} --out "$out/bench" 2>&1 | grep -v "^Module" | tail -8
+  # BENCH_MODES=none: no env bench (then the run resumes with env.cuda_graph=physics)
+  [[ ${BENCH_MODES:-} != none ]] && timeout 210 python -m deltaloco.bench env --device cuda --num-envs 4096 \
+    --map 41x25 --steps 50 --warmup 10 --cuda-graph ${BENCH_MODES:-off physics step} --out "$out/bench" 2>&1 \
+    | grep -v "^Module" | tail -8
   [[ ${BENCH_ENCODERS:-1} == 1 ]] && encoder_bench
   graph=$(best_graph)
   # PROFILE_ENCODER=1: time DELTA's mini-batch step eager / TF32 / bf16 / torch.compile first, and resume
