@@ -39,6 +39,9 @@ train:
       class_name: deltaloco.rl.ppo:SmoothPPO
       smoothness_coef: 0.01   # weight of mean ||mu(o_t) - mu(o_t+1)||^2 (our choice; not given in the paper)
       share_encoder: true     # actor and critic share the encoder parameters (paper)
+      # envs: mini-batches of whole env chunks; the smoothness term reuses PPO's actor pass (one encoder
+      # pass fewer per mini-batch). samples: rsl-rl's shuffled transitions (runs made before this option).
+      mini_batches: envs
       num_learning_epochs: 5
       num_mini_batches: 4
       clip_param: 0.2

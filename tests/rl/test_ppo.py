@@ -79,3 +79,75 @@ def test_smoothness_changes_the_update_and_descends(seeded):
 def test_rejects_bad_options():
     with pytest.raises(ValueError, match="smoothness_coef"):
         algorithm(smoothness_coef=-1.0)
+    with pytest.raises(ValueError, match=r"mini_batches must be one of \['samples', 'envs'\]"):
+        algorithm(mini_batches="episodes")
+
+
+def _first_step_grads(alg) -> list[torch.Tensor]:
+    """Runs ``alg.update()`` and returns the actor's gradients as the optimizer's first step saw them."""
+    seen: list[list[torch.Tensor]] = []
+    inner_step = alg.optimizer.inner.step
+
+    def step(closure=None):
+        seen.append(
+            [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in alg.actor.parameters()]
+        )
+        return inner_step(closure)
+
+    alg.optimizer.inner.step = step
+    alg.update()
+    return seen[0]
+
+
+def test_env_mini_batches_hold_whole_env_chunks(seeded):
+    alg = algorithm(num_envs=8, steps=6, mini_batches="envs")
+    fill(alg)
+    t = alg.storage.num_transitions_per_env
+    alg._plan = torch.stack([torch.randperm(8), torch.randperm(8)])
+    batches = list(alg.storage.mini_batch_generator(alg.num_mini_batches, alg.num_learning_epochs))
+    assert len(batches) == alg.num_learning_epochs * alg.num_mini_batches
+    for call, batch in enumerate(batches):
+        envs = alg._plan[call // 2][(call % 2) * 4 : (call % 2) * 4 + 4]
+        assert batch.actions.shape == (t * 4, 12)
+        expected = alg.storage.observations["policy"][:, envs].flatten(0, 1)
+        assert torch.equal(batch.observations["policy"], expected)
+        assert torch.equal(batch.returns, alg.storage.returns[:, envs].flatten(0, 1))
+    # each epoch covers every env exactly once
+    first_epoch = torch.cat([alg._plan[0][0:4], alg._plan[0][4:8]])
+    assert sorted(first_epoch.tolist()) == list(range(8))
+
+
+@pytest.mark.parametrize("coef", [0.7, 50.0])
+def test_fused_smoothness_gradient_equals_the_separate_pass(coef):
+    grads, losses = {}, {}
+    for fuse in (True, False):
+        torch.manual_seed(3)
+        alg = algorithm(smoothness_coef=coef, mini_batches="envs", schedule="fixed")
+        alg._fuse = fuse
+        fill(alg)
+        torch.manual_seed(4)  # the same env permutation for both
+        grads[fuse] = _first_step_grads(alg)
+        losses[fuse] = alg._smooth_sum / alg._calls
+    for a, b in zip(grads[True], grads[False]):
+        assert torch.allclose(a, b, atol=1e-6, rtol=1e-5)
+    assert torch.isclose(losses[True], losses[False])
+    # and the term is really in there: without it the first step's gradient differs
+    torch.manual_seed(3)
+    alg = algorithm(smoothness_coef=0.0, mini_batches="envs", schedule="fixed")
+    fill(alg)
+    torch.manual_seed(4)
+    plain = _first_step_grads(alg)
+    assert any(not torch.allclose(a, b, atol=1e-6) for a, b in zip(plain, grads[True]))
+
+
+def test_fused_smoothness_descends(seeded):
+    alg = algorithm(smoothness_coef=50.0, mini_batches="envs", learning_rate=1e-3, schedule="fixed")
+    fill(alg, done_prob=0.0)
+    obs, dones = alg.storage.observations, alg.storage.dones[..., 0]
+    t, n = obs.batch_size
+    with torch.no_grad():
+        before = smoothness_loss(alg.actor(obs.flatten(0, 1)).reshape(t, n, -1), dones)
+    losses = alg.update()
+    with torch.no_grad():
+        after = smoothness_loss(alg.actor(obs.flatten(0, 1)).reshape(t, n, -1), dones)
+    assert losses["smoothness"] > 0 and after < before

@@ -13,6 +13,18 @@ mini-batch update calls ``optimizer.zero_grad()`` right before ``loss.backward()
 gradients and then back-propagates ``smoothness_coef * L_s`` of one env chunk (``N / num_mini_batches``
 envs, all ``T`` steps, a fresh env permutation per epoch). PPO's backward then adds its own gradients, and
 the same clipping and optimizer step apply to the sum: exactly the gradient of ``PPO loss + coef * L_s``.
+
+``mini_batches`` chooses how PPO's mini-batches are drawn:
+
+- ``samples`` (rsl-rl's generator): shuffled transitions. ``L_s`` then needs consecutive steps PPO's batch
+  does not hold, so its env chunk goes through the actor once more per mini-batch (a third encoder pass
+  beside the actor's and the critic's).
+- ``envs``: each mini-batch is one env chunk (all ``T`` steps of ``N / num_mini_batches`` envs, a fresh
+  env permutation per epoch, like rsl-rl's recurrent generator), the chunk ``L_s`` is taken over. The
+  term then reuses the action mean of PPO's own actor pass: its gradient ``coef * dL_s/dmu`` (closed
+  form, no network pass) is added to the gradient reaching ``mu`` by a tensor hook during PPO's
+  ``loss.backward()``. Same loss and gradient as ``samples`` would give on that batch, one encoder pass
+  fewer per mini-batch.
 """
 
 from __future__ import annotations
@@ -26,6 +38,8 @@ from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 
 from deltaloco.models.terrain_model import TerrainModel
+
+MINI_BATCHES = ("samples", "envs")
 
 
 def smoothness_loss(mu: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
@@ -76,8 +90,10 @@ class _RegularisedOptimizer:
 
 
 class SmoothPPO(PPO):
-    """rsl-rl ``PPO`` with ``smoothness_coef`` (>= 0) and ``share_encoder`` (actor and critic use one
-    encoder instance; both must be :class:`TerrainModel`). Every other argument is rsl-rl PPO's."""
+    """rsl-rl ``PPO`` with ``smoothness_coef`` (>= 0), ``share_encoder`` (actor and critic use one
+    encoder instance; both must be :class:`TerrainModel`) and ``mini_batches`` (``samples``: rsl-rl's
+    shuffled transitions, the default of runs made before the option existed; ``envs``: env chunks, one
+    encoder pass fewer; module docstring). Every other argument is rsl-rl PPO's."""
 
     def __init__(
         self,
@@ -87,10 +103,13 @@ class SmoothPPO(PPO):
         *,
         smoothness_coef: float = 0.0,
         share_encoder: bool = True,
+        mini_batches: str = "samples",
         **kwargs: Any,
     ) -> None:
         if not smoothness_coef >= 0.0:
             raise ValueError(f"smoothness_coef must be >= 0, got {smoothness_coef!r}")
+        if mini_batches not in MINI_BATCHES:
+            raise ValueError(f"mini_batches must be one of {list(MINI_BATCHES)}, got {mini_batches!r}")
         if share_encoder:
             if not (isinstance(actor, TerrainModel) and isinstance(critic, TerrainModel)):
                 raise ValueError(
@@ -101,45 +120,97 @@ class SmoothPPO(PPO):
             # Before PPO builds its optimizer, so the shared parameters enter it once.
             critic.borrow_encoder(actor)
         super().__init__(actor, critic, storage, **kwargs)
+        if mini_batches == "envs" and (self.actor.is_recurrent or self.critic.is_recurrent or self.symmetry):
+            raise ValueError(
+                "mini_batches='envs' is for feed-forward models without symmetry augmentation; "
+                "use mini_batches='samples'"
+            )
         self.smoothness_coef = float(smoothness_coef)
+        self.mini_batches = mini_batches
         self.optimizer = _RegularisedOptimizer(self.optimizer, self._smoothness_backward)  # type: ignore[assignment]
+        if mini_batches == "envs":
+            # Shadows the storage's method for this algorithm's updates (rsl-rl's update asks for it).
+            storage.mini_batch_generator = self._env_mini_batches  # type: ignore[method-assign]
+        self._fuse = mini_batches == "envs"  # False: the separate actor pass on the same chunk (tests)
         self._plan: torch.Tensor | None = None
         self._calls = 0
         self._smooth_sum: torch.Tensor | None = None
+        self._chunk: torch.Tensor | None = None
+        self._active = self.smoothness_coef > 0.0
 
     def update(self) -> dict[str, float]:
         """rsl-rl's update with the smoothness gradient added per mini-batch; adds ``smoothness`` (L_s,
         unweighted, mean over mini-batches) to the loss dict when the coefficient is positive."""
         active = self.smoothness_coef > 0.0 and self.storage.num_transitions_per_env >= 2
-        if active:
+        if active or self.mini_batches == "envs":
             n_env = self.storage.num_envs
             keys = torch.rand(self.num_learning_epochs, n_env, device=self.device)
             self._plan = keys.argsort(dim=1)
             self._calls = 0
             self._smooth_sum = torch.zeros((), device=self.device)
+        self._active = active
         try:
             loss_dict = super().update()
         finally:
             self._plan = None
+            self._chunk = None
         if active:
             loss_dict["smoothness"] = float(self._smooth_sum) / max(self._calls, 1)
         return loss_dict
 
-    def _smoothness_backward(self) -> None:
-        if self._plan is None:
-            return
-        epoch, mb = divmod(self._calls, self.num_mini_batches)
+    def _chunk_envs(self, call: int) -> torch.Tensor:
+        """Env indices of mini-batch ``call`` of this update (the ``_plan`` permutation of its epoch)."""
+        epoch, mb = divmod(call, self.num_mini_batches)
         chunk = max(1, self.storage.num_envs // self.num_mini_batches)
         perm = self._plan[epoch % self._plan.shape[0]]
         start = (mb * chunk) % self.storage.num_envs
-        envs = perm[start : start + chunk]
+        return perm[start : start + chunk]
+
+    def _env_mini_batches(self, num_mini_batches: int, num_epochs: int = 8):
+        """``mini_batches='envs'``: rsl-rl ``Batch``es of whole env chunks, rows ordered ``(t, env)``."""
+        s = self.storage
+        for call in range(num_epochs * num_mini_batches):
+            envs = self._chunk_envs(call)
+            self._chunk = envs
+
+            def take(x: torch.Tensor, envs: torch.Tensor = envs) -> torch.Tensor:
+                return x[:, envs].flatten(0, 1)
+
+            yield RolloutStorage.Batch(
+                observations=take(s.observations),  # type: ignore[arg-type]
+                actions=take(s.actions),
+                values=take(s.values),
+                advantages=take(s.advantages),
+                returns=take(s.returns),
+                old_actions_log_prob=take(s.actions_log_prob),
+                old_distribution_params=tuple(take(p) for p in s.distribution_params),  # type: ignore[union-attr]
+            )
+
+    def _smoothness_backward(self) -> None:
+        if self._plan is None or not self._active:
+            return
+        envs = self._chunk if self._chunk is not None else self._chunk_envs(self._calls)
+        dones = self.storage.dones[:, envs, 0]
+        if self._fuse:
+            # mu of PPO's actor pass on this very batch (rows (t, env)): add coef * dL_s/dmu to the gradient
+            # PPO's loss.backward() sends into it.
+            mu = self.actor.output_distribution_params[0]
+            leaf = mu.detach().float().requires_grad_(True)
+            loss = smoothness_loss(
+                leaf.reshape(self.storage.num_transitions_per_env, envs.numel(), -1), dones
+            )
+            (grad,) = torch.autograd.grad(self.smoothness_coef * loss, leaf)
+            mu.register_hook(lambda g: g + grad.to(g.dtype))
+            self._smooth_sum = self._smooth_sum + loss.detach()
+            self._calls += 1
+            return
         obs = self.storage.observations[:, envs]
         steps = obs.batch_size[0]
         with torch.amp.autocast(  # type: ignore[attr-defined]
             device_type=torch.device(self.device).type, enabled=self.use_mixed_precision, dtype=torch.bfloat16
         ):
             mu = self.actor(obs.flatten(0, 1)).reshape(steps, envs.numel(), -1)
-            loss = smoothness_loss(mu.float(), self.storage.dones[:, envs, 0])
+            loss = smoothness_loss(mu.float(), dones)
         (self.smoothness_coef * loss).backward()
         self._smooth_sum = self._smooth_sum + loss.detach()
         self._calls += 1
