@@ -1,0 +1,196 @@
+"""``python -m deltaloco.analysis.gradients <run dir | checkpoint>``: which loss shapes which parameters.
+
+With a shared terrain encoder (``share_encoder: true``, the paper's setting) the encoder receives the
+gradients of PPO's surrogate (through the actor) and of the value loss (through the critic), and rsl-rl
+clips ``actor.parameters()``, encoder included, as one group. This diagnostic collects one rollout with
+the checkpoint's policy (on a small number of envs, CPU by default), evaluates the terms of PPO's loss on
+it exactly as ``rsl_rl.algorithms.PPO.update`` does (clipped surrogate, clipped value loss times
+``value_loss_coef``, entropy times ``entropy_coef``) and prints the gradient norm of each term over each
+parameter group: ``encoder``, ``actor_head`` (the actor MLP and the action std) and ``critic_head``.
+
+    python -m deltaloco.analysis.gradients runs/delta-26x16-standard-s0 --envs 64
+
+A diagnostic for researchers, not a table of the paper: nothing is written unless ``--out`` names a new
+JSON file (an existing file is never overwritten).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+
+GROUPS = ("encoder", "actor_head", "critic_head")
+TERMS = ("surrogate", "value", "entropy")
+
+
+def loss_terms(alg: Any, batch: Any) -> dict[str, torch.Tensor]:
+    """PPO's weighted loss terms on one mini-batch ``batch`` (rsl-rl ``RolloutStorage.Batch``), as rsl-rl's
+    ``PPO.update`` forms them: ``{"surrogate", "value" (times value_loss_coef), "entropy" (times
+    -entropy_coef)}``; their sum is PPO's ``loss``."""
+    actor, critic = alg.actor, alg.critic
+    actor(batch.observations, stochastic_output=True)
+    log_prob = actor.get_output_log_prob(batch.actions)
+    values = critic(batch.observations)
+    ratio = torch.exp(log_prob - torch.squeeze(batch.old_actions_log_prob))
+    adv = torch.squeeze(batch.advantages)
+    clip = alg.clip_param
+    surrogate = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1.0 - clip, 1.0 + clip)).mean()
+    if alg.use_clipped_value_loss:
+        clipped = batch.values + (values - batch.values).clamp(-clip, clip)
+        value = torch.max((values - batch.returns).pow(2), (clipped - batch.returns).pow(2)).mean()
+    else:
+        value = (batch.returns - values).pow(2).mean()
+    return {
+        "surrogate": surrogate,
+        "value": alg.value_loss_coef * value,
+        "entropy": -alg.entropy_coef * actor.output_entropy.mean(),
+    }
+
+
+def parameter_groups(alg: Any) -> dict[str, list[torch.nn.Parameter]]:
+    """``encoder`` (the actor's, shared with the critic when ``share_encoder``), ``actor_head`` (every other
+    actor parameter) and ``critic_head`` (the critic's own; its encoder too when not shared)."""
+    encoder = list(alg.actor.encoder.parameters())
+    ids = {id(p) for p in encoder}
+    actor = [p for p in alg.actor.parameters() if id(p) not in ids and p.requires_grad]
+    critic = [p for p in alg.critic.parameters() if id(p) not in ids and p.requires_grad]
+    return {"encoder": encoder, "actor_head": actor, "critic_head": critic}
+
+
+def gradient_split(alg: Any, batch: Any) -> dict[str, Any]:
+    """``{"norms": {term: {group: L2 norm}}, "losses": {term: value}}`` of one mini-batch."""
+    terms = loss_terms(alg, batch)
+    groups = parameter_groups(alg)
+    flat = [p for g in GROUPS for p in groups[g]]
+    norms: dict[str, dict[str, float]] = {}
+    for name in TERMS:
+        grads = torch.autograd.grad(terms[name], flat, retain_graph=True, allow_unused=True)
+        per: dict[str, float] = {}
+        i = 0
+        for g in GROUPS:
+            chunk = grads[i : i + len(groups[g])]
+            i += len(groups[g])
+            per[g] = math.sqrt(sum(float(x.double().pow(2).sum()) for x in chunk if x is not None))
+        norms[name] = per
+    return {"norms": norms, "losses": {k: float(v.detach()) for k, v in terms.items()}}
+
+
+def analyse(
+    target: str | Path, *, envs: int = 64, device: str = "cpu", seed: int = 0, iteration: int | None = None
+) -> dict[str, Any]:
+    """Roll the checkpoint's policy out for one PPO rollout (``train.runner.num_steps_per_env`` steps of
+    ``envs`` envs) and split the gradient of its first full-batch PPO loss; returns the report dict."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    from deltaloco.config import conf_dir
+    from deltaloco.evaluate import load_run_config
+    from deltaloco.evaluation.protocol import resolve_checkpoint
+    from deltaloco.provenance import device_name, git_commit, utc_now
+    from deltaloco.rl.runner import DeltaRunner
+    from deltaloco.train import build_env, rsl_rl_config
+
+    if envs < 1:
+        raise ValueError(f"envs must be a positive number of environments, got {envs}")
+    ref = resolve_checkpoint(target, iteration=iteration)
+    cfg = load_run_config(ref.run_dir, [f"env.num_envs={envs}", f"device={device}"])
+    torch.manual_seed(seed)
+    # No external log writer: a diagnostic adds nothing to the run's wandb / tensorboard logs.
+    cfg = OmegaConf.merge(
+        cfg, {"logger": None}, {"logger": OmegaConf.load(conf_dir() / "logger" / "none.yaml")}
+    )
+    env = build_env(cfg, device, "off")
+    with tempfile.TemporaryDirectory() as tmp:
+        runner = DeltaRunner(
+            env,
+            rsl_rl_config(cfg),
+            run_dir=Path(tmp),
+            device=device,
+            status={},
+            metrics=None,
+            evaluator=None,
+            eval_interval=int(cfg.train.eval_interval),
+            print_every=1,
+        )
+        # The weights only: the checkpoint's curriculum state belongs to its own number of envs.
+        OnPolicyRunner.load(runner, str(ref.path), None, True, device)
+        alg = runner.alg
+        obs = env.get_observations()
+        with torch.inference_mode():
+            for _ in range(alg.storage.num_transitions_per_env):
+                obs, rewards, dones, extras = env.step(alg.act(obs))
+                alg.process_env_step(obs, rewards, dones, extras)
+            alg.compute_returns(obs)
+        batch = next(iter(type(alg.storage).mini_batch_generator(alg.storage, 1, 1)))
+        report = gradient_split(alg, batch)
+    report.update(
+        checkpoint=str(ref.path),
+        iteration=ref.iteration,
+        envs=envs,
+        steps=int(cfg.train.runner.num_steps_per_env),
+        share_encoder=bool(OmegaConf.select(cfg, "train.runner.algorithm.share_encoder", default=True)),
+        max_grad_norm=float(alg.max_grad_norm),
+        device=device,
+        device_name=device_name(device),
+        commit=git_commit(),
+        date=utc_now(),
+    )
+    return report
+
+
+def render(report: dict[str, Any]) -> str:
+    """The report as a text table (rows: loss terms; columns: parameter groups)."""
+    lines = [
+        f"{report['checkpoint']} (iteration {report['iteration']}), {report['envs']} envs x "
+        f"{report['steps']} steps on {report['device_name']}, share_encoder={report['share_encoder']}",
+        f"{'gradient norm':<16}" + "".join(f"{g:>14}" for g in GROUPS) + f"{'loss':>12}",
+    ]
+    for term in TERMS:
+        row = report["norms"][term]
+        lines.append(
+            f"{term:<16}" + "".join(f"{row[g]:>14.4g}" for g in GROUPS) + f"{report['losses'][term]:>12.4g}"
+        )
+    lines.append(
+        f"rsl-rl clips actor.parameters() (encoder + actor_head) and the critic's to {report['max_grad_norm']:g} "
+        "each"
+    )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("target", help="a run directory (latest checkpoint) or a checkpoints/model_<it>.pt")
+    p.add_argument("--iteration", type=int, default=None, help="that checkpoint of the run directory")
+    p.add_argument("--envs", type=int, default=64, help="environments of the rollout (default 64)")
+    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=None, help="write the report to this new JSON file")
+    args = p.parse_args(argv)
+    if args.out is not None and args.out.exists():
+        print(f"error: {args.out} exists; it is never overwritten: choose a new path", file=sys.stderr)
+        return 2
+    try:
+        report = analyse(
+            args.target, envs=args.envs, device=args.device, seed=args.seed, iteration=args.iteration
+        )
+    except (FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(render(report))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "x") as f:
+            json.dump(report, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,44 @@
+"""``python -m deltaloco.analysis.gradients`` on a real tiny CPU training run (slow: physics + PPO)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from deltaloco.analysis import gradients
+
+
+@pytest.mark.slow
+def test_gradient_split_of_a_real_run(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    cmd = [
+        sys.executable,
+        "-m",
+        "deltaloco.train",
+        "train=smoke",
+        "train.max_iterations=1",
+        "encoder=mlp",
+        f"train.runs_dir={runs}",
+        "terrain.grid.stages=[1,10]",
+        "terrain.resolution=0.05",
+        f"hydra.run.dir={tmp_path / 'hydra'}",
+    ]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+    (run,) = runs.iterdir()
+    out = tmp_path / "split.json"
+    assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "share_encoder=True" in text and "encoder" in text
+    report = json.loads(out.read_text())
+    assert report["envs"] == 3 and report["steps"] == 8 and report["share_encoder"] is True
+    norms = report["norms"]
+    assert norms["value"]["encoder"] > 0 and norms["value"]["actor_head"] == 0
+    assert norms["surrogate"]["critic_head"] == 0
+    # an existing report is never overwritten; a missing run directory is a clear error
+    assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 2
+    assert "never overwritten" in capsys.readouterr().err
+    assert gradients.main([str(tmp_path / "nope")]) == 2
+    assert "no such run directory" in capsys.readouterr().err
