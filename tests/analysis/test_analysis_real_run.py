@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import pytest
+from smoke_runs import smoke_run
 
 from deltaloco import tables as cli
 from deltaloco.analysis import run_summary
@@ -18,21 +17,11 @@ from deltaloco.analysis.tables import build_efficiency, build_sim
 
 @pytest.mark.slow
 def test_tables_from_a_real_smoke_run(tmp_path):
-    runs = tmp_path / "runs"
-    cmd = [
-        sys.executable,
-        "-m",
-        "deltaloco.train",
-        "train=smoke",
+    runs = smoke_run(
+        tmp_path,
         "train.max_iterations=3",
         "train.runner.save_interval=10",  # iteration 1 neither evaluates nor checkpoints: it is timed
-        f"train.runs_dir={runs}",
-        # a small terrain keeps the physics build short; the run is still a real one
-        "terrain.grid.stages=[1,10]",
-        "terrain.resolution=0.05",
-        f"hydra.run.dir={tmp_path / 'hydra'}",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+    )
     runset = load_runs(runs)
     (run,) = runset.runs
     assert (run.encoder, run.map_tag, run.curriculum, run.state) == ("DELTA", "26x16", "standard", "finished")

@@ -3,30 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
+from smoke_runs import smoke_run
 
 from deltaloco.analysis import gradients
 
 
 @pytest.mark.slow
 def test_gradient_split_of_a_real_run(tmp_path, capsys):
-    runs = tmp_path / "runs"
-    cmd = [
-        sys.executable,
-        "-m",
-        "deltaloco.train",
-        "train=smoke",
-        "train.max_iterations=1",
-        "encoder=mlp",
-        f"train.runs_dir={runs}",
-        "terrain.grid.stages=[1,10]",
-        "terrain.resolution=0.05",
-        f"hydra.run.dir={tmp_path / 'hydra'}",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+    runs = smoke_run(tmp_path, "train.max_iterations=1", "encoder=mlp")
     (run,) = runs.iterdir()
     out = tmp_path / "split.json"
     assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 0

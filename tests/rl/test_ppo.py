@@ -55,11 +55,12 @@ def test_term_adds_exactly_its_gradient_in_zero_grad(seeded):
     assert all(p.grad is None for p in alg.actor.parameters())
 
 
-def test_smoothness_changes_the_update_and_descends(seeded):
+@pytest.mark.parametrize("mini_batches", ["samples", "envs"])
+def test_smoothness_changes_the_update_and_descends(seeded, mini_batches):
     results = {}
     for coef in (0.0, 50.0):
         torch.manual_seed(1)
-        alg = algorithm(smoothness_coef=coef, learning_rate=1e-3, schedule="fixed")
+        alg = algorithm(smoothness_coef=coef, learning_rate=1e-3, schedule="fixed", mini_batches=mini_batches)
         fill(alg, done_prob=0.0)
         obs, dones = alg.storage.observations, alg.storage.dones[..., 0]
         t, n = obs.batch_size
@@ -138,16 +139,3 @@ def test_fused_smoothness_gradient_equals_the_separate_pass(coef):
     torch.manual_seed(4)
     plain = _first_step_grads(alg)
     assert any(not torch.allclose(a, b, atol=1e-6) for a, b in zip(plain, grads[True]))
-
-
-def test_fused_smoothness_descends(seeded):
-    alg = algorithm(smoothness_coef=50.0, mini_batches="envs", learning_rate=1e-3, schedule="fixed")
-    fill(alg, done_prob=0.0)
-    obs, dones = alg.storage.observations, alg.storage.dones[..., 0]
-    t, n = obs.batch_size
-    with torch.no_grad():
-        before = smoothness_loss(alg.actor(obs.flatten(0, 1)).reshape(t, n, -1), dones)
-    losses = alg.update()
-    with torch.no_grad():
-        after = smoothness_loss(alg.actor(obs.flatten(0, 1)).reshape(t, n, -1), dones)
-    assert losses["smoothness"] > 0 and after < before
