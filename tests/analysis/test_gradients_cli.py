@@ -23,6 +23,7 @@ def test_gradient_split_of_a_real_run(tmp_path, capsys):
     norms = report["norms"]
     assert norms["value"]["encoder"] > 0 and norms["value"]["actor_head"] == 0
     assert norms["surrogate"]["critic_head"] == 0
+    assert set(report["step_kl"]) == {f"{report['checkpoint_learning_rate']:g}"}
     # an existing report is never overwritten; a missing run directory is a clear error
     assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 2
     assert "never overwritten" in capsys.readouterr().err

@@ -4,7 +4,7 @@ import torch
 from rl_helpers import fill, model, observations
 from rsl_rl.storage import RolloutStorage
 
-from deltaloco.analysis.gradients import GROUPS, gradient_split, loss_terms, parameter_groups
+from deltaloco.analysis.gradients import GROUPS, gradient_split, loss_terms, parameter_groups, step_kl
 from deltaloco.rl.ppo import SmoothPPO
 
 
@@ -68,3 +68,22 @@ def test_shared_encoder_gets_the_value_gradient_and_an_own_one_does_not():
         assert (
             n["value"]["actor_head"] == 0 and n["entropy"]["encoder"] == 0 and n["entropy"]["actor_head"] > 0
         )
+
+
+def test_step_kl_moves_the_policy_only_through_actor_parameters_and_restores_state():
+    kls = {}
+    for share in (True, False):
+        torch.manual_seed(0)
+        alg = _algorithm(share_encoder=share)
+        fill(alg)
+        batch = next(iter(RolloutStorage.mini_batch_generator(alg.storage, 1, 1)))
+        before = [p.detach().clone() for p in (*alg.actor.parameters(), *alg.critic.parameters())]
+        kls[share] = step_kl(alg, batch, [1e-3, 1e-2])
+        after = [p.detach() for p in (*alg.actor.parameters(), *alg.critic.parameters())]
+        assert all(torch.equal(a, b) for a, b in zip(before, after))
+    for share in (True, False):
+        for row in kls[share].values():
+            assert row["surrogate"] > 0 and row["all"] > 0
+    # a value step moves the actor only through a shared encoder
+    assert kls[True]["0.01"]["value"] > 0 and kls[False]["0.01"]["value"] == 0
+    assert kls[True]["0.01"]["surrogate"] > kls[True]["0.001"]["surrogate"]

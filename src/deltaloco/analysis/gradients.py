@@ -6,7 +6,9 @@ clips ``actor.parameters()``, encoder included, as one group. This diagnostic co
 the checkpoint's policy (on a small number of envs, CPU by default), evaluates the terms of PPO's loss on
 it exactly as ``rsl_rl.algorithms.PPO.update`` does (clipped surrogate, clipped value loss times
 ``value_loss_coef``, entropy times ``entropy_coef``) and prints the gradient norm of each term over each
-parameter group: ``encoder``, ``actor_head`` (the actor MLP and the action std) and ``critic_head``.
+parameter group: ``encoder``, ``actor_head`` (the actor MLP and the action std) and ``critic_head``; then
+how far one optimizer step on each term alone moves the policy (KL of the action distribution, the
+quantity rsl-rl's adaptive learning-rate schedule reacts to).
 
     python -m deltaloco.analysis.gradients runs/delta-26x16-standard-s0 --envs 64
 
@@ -17,6 +19,7 @@ JSON file (an existing file is never overwritten).
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import sys
@@ -84,11 +87,58 @@ def gradient_split(alg: Any, batch: Any) -> dict[str, Any]:
     return {"norms": norms, "losses": {k: float(v.detach()) for k, v in terms.items()}}
 
 
+def step_kl(alg: Any, batch: Any, learning_rates: Sequence[float]) -> dict[str, dict[str, float]]:
+    """How far one optimizer step on each loss term alone (and on their sum, ``all``) moves the policy:
+    ``{lr: {term: mean KL(old || new) of the action distribution on the batch}}``.
+
+    Each step starts from the loaded state (models and optimizer, Adam moments included), clips like
+    rsl-rl (actor group and critic group to ``max_grad_norm``) and is undone afterwards. rsl-rl's adaptive
+    schedule lowers the learning rate when a mini-batch's KL exceeds ``2 * desired_kl``."""
+    actor, critic = alg.actor, alg.critic
+    optimizer = getattr(alg.optimizer, "inner", alg.optimizer)  # SmoothPPO wraps rsl-rl's optimizer
+    saved = [copy.deepcopy(m.state_dict()) for m in (actor, critic, optimizer)]
+    with torch.no_grad():
+        actor(batch.observations, stochastic_output=True)
+        old = tuple(t.clone() for t in actor.output_distribution_params)
+    out: dict[str, dict[str, float]] = {}
+    try:
+        for lr in learning_rates:
+            row: dict[str, float] = {}
+            for name in (*TERMS, "all"):
+                for module, state in zip((actor, critic, optimizer), saved):
+                    module.load_state_dict(state)
+                for group in optimizer.param_groups:
+                    group["lr"] = float(lr)
+                terms = loss_terms(alg, batch)
+                loss = sum(terms.values()) if name == "all" else terms[name]
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(actor.parameters(), alg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(critic.parameters(), alg.max_grad_norm)
+                optimizer.step()
+                with torch.no_grad():
+                    actor(batch.observations, stochastic_output=True)
+                    kl = actor.get_kl_divergence(old, actor.output_distribution_params).mean()
+                row[name] = float(kl)
+            out[f"{float(lr):g}"] = row
+    finally:
+        for module, state in zip((actor, critic, optimizer), saved):
+            module.load_state_dict(state)
+    return out
+
+
 def analyse(
-    target: str | Path, *, envs: int = 64, device: str = "cpu", seed: int = 0, iteration: int | None = None
+    target: str | Path,
+    *,
+    envs: int = 64,
+    device: str = "cpu",
+    seed: int = 0,
+    iteration: int | None = None,
+    learning_rates: Sequence[float] = (),
 ) -> dict[str, Any]:
     """Roll the checkpoint's policy out for one PPO rollout (``train.runner.num_steps_per_env`` steps of
-    ``envs`` envs) and split the gradient of its first full-batch PPO loss; returns the report dict."""
+    ``envs`` envs), split the gradient of its full-batch PPO loss and measure :func:`step_kl` at the
+    checkpoint's learning rate and ``learning_rates``; returns the report dict."""
     from rsl_rl.runners import OnPolicyRunner
 
     from deltaloco.config import conf_dir
@@ -131,6 +181,10 @@ def analyse(
             alg.compute_returns(obs)
         batch = next(iter(type(alg.storage).mini_batch_generator(alg.storage, 1, 1)))
         report = gradient_split(alg, batch)
+        rates = [float(alg.learning_rate), *(float(x) for x in learning_rates)]
+        report["step_kl"] = step_kl(alg, batch, rates)
+        report["checkpoint_learning_rate"] = float(alg.learning_rate)
+        report["desired_kl"] = alg.desired_kl
     report.update(
         checkpoint=str(ref.path),
         iteration=ref.iteration,
@@ -162,6 +216,13 @@ def render(report: dict[str, Any]) -> str:
         f"rsl-rl clips actor.parameters() (encoder + actor_head) and the critic's to {report['max_grad_norm']:g} "
         "each"
     )
+    lines.append(
+        f"KL(old || new) of one optimizer step on each term alone (checkpoint lr "
+        f"{report['checkpoint_learning_rate']:g}, desired_kl {report['desired_kl']}):"
+    )
+    lines.append(f"{'lr':<16}" + "".join(f"{t:>14}" for t in (*TERMS, "all")))
+    for lr, row in report["step_kl"].items():
+        lines.append(f"{lr:<16}" + "".join(f"{row[t]:>14.4g}" for t in (*TERMS, "all")))
     return "\n".join(lines)
 
 
@@ -172,6 +233,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--envs", type=int, default=64, help="environments of the rollout (default 64)")
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--lr",
+        type=float,
+        nargs="*",
+        default=[],
+        help="learning rates to measure one step's KL at, besides the checkpoint's",
+    )
     p.add_argument("--out", type=Path, default=None, help="write the report to this new JSON file")
     args = p.parse_args(argv)
     if args.out is not None and args.out.exists():
