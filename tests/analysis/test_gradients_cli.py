@@ -15,7 +15,7 @@ def test_gradient_split_of_a_real_run(tmp_path, capsys):
     runs = smoke_run(tmp_path, "train.max_iterations=1", "encoder=mlp")
     (run,) = runs.iterdir()
     out = tmp_path / "split.json"
-    assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 0
+    assert gradients.main([str(run), "--envs", "3", "--lr", "1e-3", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "share_encoder=True" in text and "encoder" in text
     report = json.loads(out.read_text())
@@ -23,7 +23,7 @@ def test_gradient_split_of_a_real_run(tmp_path, capsys):
     norms = report["norms"]
     assert norms["value"]["encoder"] > 0 and norms["value"]["actor_head"] == 0
     assert norms["surrogate"]["critic_head"] == 0
-    assert set(report["step_kl"]) == {f"{report['checkpoint_learning_rate']:g}"}
+    assert set(report["step_kl"]) == {f"{report['checkpoint_learning_rate']:g}", "0.001"}
     # an existing report is never overwritten; a missing run directory is a clear error
     assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 2
     assert "never overwritten" in capsys.readouterr().err

@@ -247,7 +247,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         report = analyse(
-            args.target, envs=args.envs, device=args.device, seed=args.seed, iteration=args.iteration
+            args.target,
+            envs=args.envs,
+            device=args.device,
+            seed=args.seed,
+            iteration=args.iteration,
+            learning_rates=args.lr,
         )
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
