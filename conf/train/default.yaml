@@ -55,6 +55,9 @@ train:
       use_clipped_value_loss: true
       schedule: adaptive
       desired_kl: 0.01
+      # upper bound of the adaptive rate (null: rsl-rl's 1e-2). docs/training.md "Which loss shapes the
+      # shared encoder": one step at 1e-3 already moved a stage-1 policy by KL 0.86.
+      max_learning_rate: null
     actor:
       class_name: deltaloco.models.terrain_model:TerrainModel
       hidden_dims: [256, 128]

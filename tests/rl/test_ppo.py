@@ -139,3 +139,31 @@ def test_fused_smoothness_gradient_equals_the_separate_pass(coef):
     torch.manual_seed(4)
     plain = _first_step_grads(alg)
     assert any(not torch.allclose(a, b, atol=1e-6) for a, b in zip(plain, grads[True]))
+
+
+def _step_rates(alg) -> list[float]:
+    """Runs ``alg.update()``; returns the learning rate of every optimizer step."""
+    seen: list[float] = []
+    inner_step = alg.optimizer.inner.step
+
+    def step(closure=None):
+        seen.append(alg.optimizer.param_groups[0]["lr"])
+        return inner_step(closure)
+
+    alg.optimizer.inner.step = step
+    alg.update()
+    return seen
+
+
+def test_max_learning_rate_caps_the_adaptive_schedule(seeded):
+    # desired_kl so large that every mini-batch's KL is "too small": rsl-rl multiplies the rate by 1.5 each time
+    rates = {}
+    for cap in (None, 2e-3):
+        torch.manual_seed(0)
+        alg = algorithm(learning_rate=1e-3, schedule="adaptive", desired_kl=1e3, max_learning_rate=cap)
+        fill(alg)
+        rates[cap] = _step_rates(alg)
+    assert max(rates[None]) > 2e-3  # the schedule climbs past the cap without one
+    assert max(rates[2e-3]) == pytest.approx(2e-3) and all(r <= 2e-3 + 1e-12 for r in rates[2e-3])
+    with pytest.raises(ValueError, match="max_learning_rate"):
+        algorithm(max_learning_rate=0.0)

@@ -93,7 +93,9 @@ class SmoothPPO(PPO):
     """rsl-rl ``PPO`` with ``smoothness_coef`` (>= 0), ``share_encoder`` (actor and critic use one
     encoder instance; both must be :class:`TerrainModel`) and ``mini_batches`` (``samples``: rsl-rl's
     shuffled transitions, the default of runs made before the option existed; ``envs``: env chunks, one
-    encoder pass fewer; module docstring). Every other argument is rsl-rl PPO's."""
+    encoder pass fewer; module docstring) and ``max_learning_rate`` (an upper bound on the adaptive
+    schedule's rate, applied before every mini-batch step; null: rsl-rl's own 1e-2). Every other argument
+    is rsl-rl PPO's."""
 
     def __init__(
         self,
@@ -104,10 +106,15 @@ class SmoothPPO(PPO):
         smoothness_coef: float = 0.0,
         share_encoder: bool = True,
         mini_batches: str = "samples",
+        max_learning_rate: float | None = None,
         **kwargs: Any,
     ) -> None:
         if not smoothness_coef >= 0.0:
             raise ValueError(f"smoothness_coef must be >= 0, got {smoothness_coef!r}")
+        if max_learning_rate is not None and not max_learning_rate > 0.0:
+            raise ValueError(
+                f"max_learning_rate must be > 0 or null (rsl-rl's bound, 1e-2), got {max_learning_rate!r}"
+            )
         if mini_batches not in MINI_BATCHES:
             raise ValueError(f"mini_batches must be one of {list(MINI_BATCHES)}, got {mini_batches!r}")
         if share_encoder:
@@ -127,7 +134,8 @@ class SmoothPPO(PPO):
             )
         self.smoothness_coef = float(smoothness_coef)
         self.mini_batches = mini_batches
-        self.optimizer = _RegularisedOptimizer(self.optimizer, self._smoothness_backward)  # type: ignore[assignment]
+        self.max_learning_rate = None if max_learning_rate is None else float(max_learning_rate)
+        self.optimizer = _RegularisedOptimizer(self.optimizer, self._before_backward)  # type: ignore[assignment]
         if mini_batches == "envs":
             # Shadows the storage's method for this algorithm's updates (rsl-rl's update asks for it).
             storage.mini_batch_generator = self._env_mini_batches  # type: ignore[method-assign]
@@ -185,6 +193,15 @@ class SmoothPPO(PPO):
                 old_actions_log_prob=take(s.actions_log_prob),
                 old_distribution_params=tuple(take(p) for p in s.distribution_params),  # type: ignore[union-attr]
             )
+
+    def _before_backward(self) -> None:
+        """Runs in each mini-batch's ``zero_grad``: after rsl-rl's adaptive learning-rate update, before
+        the backward pass and the optimizer step."""
+        if self.max_learning_rate is not None and self.learning_rate > self.max_learning_rate:
+            self.learning_rate = self.max_learning_rate
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.learning_rate
+        self._smoothness_backward()
 
     def _smoothness_backward(self) -> None:
         if self._plan is None or not self._active:
