@@ -25,11 +25,16 @@ def _algorithm(share_encoder: bool) -> SmoothPPO:
     )
 
 
-def test_terms_sum_to_the_gradient_ppo_steps_with(monkeypatch):
+def _filled(share_encoder: bool):
+    """A seeded algorithm with one random rollout, and that rollout as one full-batch mini-batch."""
     torch.manual_seed(0)
-    alg = _algorithm(share_encoder=True)
+    alg = _algorithm(share_encoder=share_encoder)
     fill(alg)
-    batch = next(iter(RolloutStorage.mini_batch_generator(alg.storage, 1, 1)))
+    return alg, next(iter(RolloutStorage.mini_batch_generator(alg.storage, 1, 1)))
+
+
+def test_terms_sum_to_the_gradient_ppo_steps_with(monkeypatch):
+    alg, batch = _filled(True)
     params = [p for g in GROUPS for p in parameter_groups(alg)[g]]
     ours = torch.autograd.grad(sum(loss_terms(alg, batch).values()), params, allow_unused=True)
     seen = {}
@@ -55,10 +60,7 @@ def test_terms_sum_to_the_gradient_ppo_steps_with(monkeypatch):
 def test_shared_encoder_gets_the_value_gradient_and_an_own_one_does_not():
     norms = {}
     for share in (True, False):
-        torch.manual_seed(0)
-        alg = _algorithm(share_encoder=share)
-        fill(alg)
-        batch = next(iter(RolloutStorage.mini_batch_generator(alg.storage, 1, 1)))
+        alg, batch = _filled(share)
         norms[share] = gradient_split(alg, batch)["norms"]
     shared, own = norms[True], norms[False]
     assert shared["value"]["encoder"] > 0 and own["value"]["encoder"] == 0
@@ -73,10 +75,7 @@ def test_shared_encoder_gets_the_value_gradient_and_an_own_one_does_not():
 def test_step_kl_moves_the_policy_only_through_actor_parameters_and_restores_state():
     kls = {}
     for share in (True, False):
-        torch.manual_seed(0)
-        alg = _algorithm(share_encoder=share)
-        fill(alg)
-        batch = next(iter(RolloutStorage.mini_batch_generator(alg.storage, 1, 1)))
+        alg, batch = _filled(share)
         before = [p.detach().clone() for p in (*alg.actor.parameters(), *alg.critic.parameters())]
         kls[share] = step_kl(alg, batch, [1e-3, 1e-2])
         after = [p.detach() for p in (*alg.actor.parameters(), *alg.critic.parameters())]
