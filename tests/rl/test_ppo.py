@@ -84,20 +84,26 @@ def test_rejects_bad_options():
         algorithm(mini_batches="episodes")
 
 
-def _first_step_grads(alg) -> list[torch.Tensor]:
-    """Runs ``alg.update()`` and returns the actor's gradients as the optimizer's first step saw them."""
-    seen: list[list[torch.Tensor]] = []
+def _at_each_step(alg, observe) -> list:
+    """Runs ``alg.update()`` and returns ``observe(alg)`` as seen right before every optimizer step."""
+    seen: list = []
     inner_step = alg.optimizer.inner.step
 
     def step(closure=None):
-        seen.append(
-            [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in alg.actor.parameters()]
-        )
+        seen.append(observe(alg))
         return inner_step(closure)
 
     alg.optimizer.inner.step = step
     alg.update()
-    return seen[0]
+    return seen
+
+
+def _first_step_grads(alg) -> list[torch.Tensor]:
+    """The actor's gradients as the optimizer's first step of ``alg.update()`` saw them."""
+    return _at_each_step(
+        alg,
+        lambda a: [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in a.actor.parameters()],
+    )[0]
 
 
 def test_env_mini_batches_hold_whole_env_chunks(seeded):
@@ -141,20 +147,6 @@ def test_fused_smoothness_gradient_equals_the_separate_pass(coef):
     assert any(not torch.allclose(a, b, atol=1e-6) for a, b in zip(plain, grads[True]))
 
 
-def _step_rates(alg) -> list[float]:
-    """Runs ``alg.update()``; returns the learning rate of every optimizer step."""
-    seen: list[float] = []
-    inner_step = alg.optimizer.inner.step
-
-    def step(closure=None):
-        seen.append(alg.optimizer.param_groups[0]["lr"])
-        return inner_step(closure)
-
-    alg.optimizer.inner.step = step
-    alg.update()
-    return seen
-
-
 def test_max_learning_rate_caps_the_adaptive_schedule(seeded):
     # desired_kl so large that every mini-batch's KL is "too small": rsl-rl multiplies the rate by 1.5 each time
     rates = {}
@@ -162,7 +154,7 @@ def test_max_learning_rate_caps_the_adaptive_schedule(seeded):
         torch.manual_seed(0)
         alg = algorithm(learning_rate=1e-3, schedule="adaptive", desired_kl=1e3, max_learning_rate=cap)
         fill(alg)
-        rates[cap] = _step_rates(alg)
+        rates[cap] = _at_each_step(alg, lambda a: a.optimizer.param_groups[0]["lr"])
     assert max(rates[None]) > 2e-3  # the schedule climbs past the cap without one
     assert max(rates[2e-3]) == pytest.approx(2e-3) and all(r <= 2e-3 + 1e-12 for r in rates[2e-3])
     with pytest.raises(ValueError, match="max_learning_rate"):
