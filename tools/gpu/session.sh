@@ -24,7 +24,8 @@ mkdir -p "$out/bench" "$out/run"
 if [[ -f .warp-aot/aot.tar.xz && ! -f .warp-cache/.aot-unpacked ]]; then
   mkdir -p .warp-cache && tar -xJf .warp-aot/aot.tar.xz -C .warp-cache && touch .warp-cache/.aot-unpacked
 fi
-run=runs/gpu/delta-26x16-standard-s0
+# RUN_NAME=<name>: another run under runs/gpu (default: the first DELTA run)
+run=runs/gpu/${RUN_NAME:-delta-26x16-standard-s0}
 # forward+backward throughput of every encoder at the four map sizes of issue #2 (150 s at most)
 encoder_bench() {
   timeout 150 python -m deltaloco.bench encoders --device cuda --warmup 3 --iters 10 \
@@ -54,7 +55,7 @@ if [[ $mode == first || $mode == train ]]; then
   [[ $mode == train ]] && graph=${4:-off}
   echo "training with env.cuda_graph=$graph"
   python -m deltaloco.train encoder=delta map=std env.cuda_graph="$graph" train.runs_dir=runs/gpu \
-    train.run_name=delta-26x16-standard-s0 train.max_wall_s="$train_s" train.print_every=5 "${@:5}" 2>&1 \
+    train.run_name="$(basename "$run")" train.max_wall_s="$train_s" train.print_every=5 "${@:5}" 2>&1 \
     | grep -v "^Module"
 elif [[ $mode == profile || $mode == probe ]]; then
   # probe: the third argument is the seconds this script may take (install.sh comes before it);
