@@ -42,6 +42,9 @@ def test_tables_from_a_real_smoke_run(tmp_path):
     summary = json.loads((pub / "summary.json").read_text())
     assert summary["iterations"] == 3 and summary["env_steps"] > 0 and summary["command"] == "train=smoke"
     assert set(summary["final_stage"]) == set(run_set_terrains(run))
+    # logged every iteration (NaN while no episode of that terrain ended), summarised per terrain
+    assert {f"curriculum/travel_ratio/{t}" for t in run_set_terrains(run)} <= set(run.metrics.columns)
+    assert set(summary["final_travel_ratio"]) == set(run_set_terrains(run))
     assert (pub / "learning_curve.png").stat().st_size > 0
     assert run_summary.main([str(run.path), "--out", str(pub)]) == 2
 

@@ -95,6 +95,33 @@ def test_episode_success_rule():
     assert ok.tolist() == [True, False, True, False]
 
 
+def test_travel_ratio_per_type_over_ended_episodes():
+    # env 0 on type a, envs 1-2 on type b; env 2 has not ended and must not count
+    cur = make(n=3, types=("a", "b"))
+    cur.terrain_type.copy_(torch.tensor([0, 1, 1]))
+    command = torch.tensor([[1.0, 0.0, 0.0], [0.6, 0.8, 0.5], [1.0, 0.0, 0.0]])
+    t = torch.tensor([4.0, 2.0, 4.0])
+    disp = torch.tensor([[1.0, 0.0], [0.0, 1.5], [4.0, 0.0]])
+    done = torch.tensor([True, True, False])
+    cur.end_episodes(
+        done, command=command, episode_time=t, displacement_xy=disp, failed=torch.zeros(3, dtype=torch.bool)
+    )
+    # a second batch of endings adds to the same sums: type a 1.0 + 3.0 over 4.0 + 4.0
+    cur.terrain_type.copy_(torch.tensor([0, 0, 1]))
+    cur.end_episodes(
+        torch.tensor([True, False, False]),
+        command=command,
+        episode_time=t,
+        displacement_xy=disp * 3.0,
+        failed=torch.zeros(3, dtype=torch.bool),
+    )
+    m = cur.metrics()
+    assert m["curriculum/travel_ratio/a"].item() == pytest.approx(4.0 / 8.0)
+    assert m["curriculum/travel_ratio/b"].item() == pytest.approx(1.5 / 2.0)
+    # the sums restart after each metrics() call: no episodes -> NaN, not 0
+    assert torch.isnan(cur.metrics()["curriculum/travel_ratio/a"])
+
+
 def test_state_dict_round_trip_and_validation():
     cur = make(n=5, types=("a", "b", "c"))
     for _ in range(4):

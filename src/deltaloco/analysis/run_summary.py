@@ -55,6 +55,9 @@ def summarise(run_dir: Path) -> dict:
         "final_mean_stage": _last(metrics, "curriculum/mean_stage"),
         "final_stage": {t: _last(metrics, f"curriculum/stage/{t}") for t in terrains},
         "final_success_ema": {t: _last(metrics, f"curriculum/success_ema/{t}") for t in terrains},
+        "final_travel_ratio": {t: _last(metrics, f"curriculum/travel_ratio/{t}") for t in terrains}
+        if any(f"curriculum/travel_ratio/{t}" in metrics for t in terrains)
+        else None,
         "final_eval_sr": {c.split("/", 1)[1]: _last(metrics, c) for c in evals} or None,
         # every process that trained the run (card, commit, iterations), when status.json has them
         "segments": status.get("segments"),
@@ -62,37 +65,48 @@ def summarise(run_dir: Path) -> dict:
     }
 
 
-def learning_curve(metrics: pd.DataFrame, out: Path, *, title: str) -> Path:
+def learning_curve(metrics: pd.DataFrame, out: Path, *, title: str, success_ratio: float = 0.8) -> Path:
     """Mean stage and success EMA per terrain vs iterations (left) and env steps (right); a third row with
-    the mean episode length [policy steps] and the linear-velocity tracking reward per step, which move
-    long before the curriculum does."""
+    the travel ratio per terrain (displacement over expected travel of the ended episodes; the success
+    rule asks for ``success_ratio`` per episode) when the run logged it, and a last row with the mean
+    episode length [policy steps] and the linear-velocity tracking reward per step, which move long before
+    the curriculum does."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     terrains = _terrains(metrics)
-    fig, axes = plt.subplots(3, 2, figsize=(13, 11), sharey="row")
+    travel = [t for t in terrains if f"curriculum/travel_ratio/{t}" in metrics]
+    rows = 4 if travel else 3
+    fig, axes = plt.subplots(rows, 2, figsize=(13, 3.7 * rows), sharey="row")
     for col, x_key, x_label in ((0, "iteration", "iteration"), (1, "env_steps", "env steps")):
         x = pd.to_numeric(metrics[x_key])
         for t in terrains:
             axes[0, col].plot(x, metrics[f"curriculum/stage/{t}"], label=t)
             if f"curriculum/success_ema/{t}" in metrics:
                 axes[1, col].plot(x, metrics[f"curriculum/success_ema/{t}"], label=t)
+            if t in travel:
+                ratio = pd.to_numeric(metrics[f"curriculum/travel_ratio/{t}"], errors="coerce")
+                axes[2, col].plot(x, ratio, label=t)
+        if travel:
+            axes[2, col].axhline(success_ratio, color="k", ls=":", lw=1, label="success rule")
         axes[0, col].plot(x, metrics["curriculum/mean_stage"], "k--", lw=2, label="mean")
         if "episode_length" in metrics:
-            axes[2, col].plot(
+            axes[-1, col].plot(
                 x, pd.to_numeric(metrics["episode_length"], errors="coerce"), label="episode length"
             )
         track = "Reward/lin_vel_tracking"
         if track in metrics:
-            twin = axes[2, col].twinx()
+            twin = axes[-1, col].twinx()
             twin.plot(x, pd.to_numeric(metrics[track], errors="coerce"), color="tab:red", label="v tracking")
             twin.set_ylabel("lin. velocity tracking reward / step", color="tab:red")
-        axes[2, col].set_xlabel(x_label)
+        axes[-1, col].set_xlabel(x_label)
     axes[0, 0].set_ylabel("curriculum stage (1..10)")
     axes[1, 0].set_ylabel("success rate (EMA over episodes)")
-    axes[2, 0].set_ylabel("mean episode length [policy steps]")
+    if travel:
+        axes[2, 0].set_ylabel("travel ratio (displacement / |v_cmd| t)")
+    axes[-1, 0].set_ylabel("mean episode length [policy steps]")
     axes[0, 1].legend(loc="upper left", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
@@ -124,7 +138,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             shutil.copyfile(run_dir / name, args.out / name)
     metrics = load_metrics(run_dir / "metrics.csv")
     title = f"{summary['run']} on {summary['card']} (commit {str(summary['commit'])[:10]})"
-    learning_curve(metrics, args.out / "learning_curve.png", title=title)
+    ratio = 0.8
+    if (run_dir / "config.yaml").is_file():
+        from omegaconf import OmegaConf
+
+        ratio = float(
+            OmegaConf.select(OmegaConf.load(run_dir / "config.yaml"), "curriculum.success_ratio", default=0.8)
+        )
+    learning_curve(metrics, args.out / "learning_curve.png", title=title, success_ratio=ratio)
     text = json.dumps(
         summary, indent=2, default=lambda v: None if isinstance(v, float) and math.isnan(v) else v
     )

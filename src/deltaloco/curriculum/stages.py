@@ -112,6 +112,9 @@ class StageCurriculum:
         # per-type episode counters since the last metrics() call (read by the training logger)
         self._episodes = torch.zeros(self.num_types, device=self.device)
         self._successes = torch.zeros(self.num_types, device=self.device)
+        # summed |displacement_xy| and expected travel [m] of those episodes (curriculum/travel_ratio)
+        self._travelled = torch.zeros(self.num_types, device=self.device)
+        self._expected = torch.zeros(self.num_types, device=self.device)
 
     @property
     def stage(self) -> torch.Tensor:
@@ -204,9 +207,18 @@ class StageCurriculum:
         displacement_xy: torch.Tensor,
         failed: torch.Tensor,
     ) -> torch.Tensor:
-        """:meth:`episode_success` then :meth:`update`; returns the ``(N,)`` success mask."""
+        """:meth:`episode_success` then :meth:`update`; returns the ``(N,)`` success mask. Also adds the
+        ending episodes' travelled and expected distances [m] to their terrain type's travel-ratio sums."""
         success = self.episode_success(
             command=command, episode_time=episode_time, displacement_xy=displacement_xy, failed=failed
+        )
+        ended = done.float()
+        # before update(): it draws the ending envs' next terrain type
+        self._travelled.index_add_(
+            0, self.terrain_type, torch.linalg.vector_norm(displacement_xy, dim=-1) * ended
+        )
+        self._expected.index_add_(
+            0, self.terrain_type, torch.linalg.vector_norm(command[:, :2], dim=-1) * episode_time * ended
         )
         self.update(done, success)
         return success
@@ -217,7 +229,10 @@ class StageCurriculum:
         Keys: ``curriculum/stage/<type>`` (mean stage over all envs' table entries),
         ``curriculum/success_ema/<type>`` (sampler EMA; per-call rate when no sampler),
         ``curriculum/prob/<type>``, ``curriculum/episodes/<type>`` (episodes ended since the last call),
-        ``curriculum/mean_stage`` (mean over envs of their current stage).
+        ``curriculum/travel_ratio/<type>`` (summed base displacement over summed expected travel
+        ``|v_cmd_xy| * t`` of the episodes ended since the last call, NaN if none: how far a policy that
+        never meets the success rule is from it), ``curriculum/mean_stage`` (mean over envs of their
+        current stage).
         """
         mean_stage = self.stage_table.float().mean(dim=0)
         if self.sampler is not None:
@@ -231,8 +246,13 @@ class StageCurriculum:
             out[f"curriculum/success_ema/{name}"] = success[k]
             out[f"curriculum/prob/{name}"] = probs[k]
             out[f"curriculum/episodes/{name}"] = self._episodes[k].clone()
+            out[f"curriculum/travel_ratio/{name}"] = torch.where(
+                self._expected[k] > 0, self._travelled[k] / self._expected[k].clamp(min=1e-9), float("nan")
+            )
         self._episodes.zero_()
         self._successes.zero_()
+        self._travelled.zero_()
+        self._expected.zero_()
         return out
 
     def state_dict(self) -> dict[str, object]:
