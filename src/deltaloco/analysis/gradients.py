@@ -23,7 +23,6 @@ import copy
 import json
 import math
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -139,39 +138,11 @@ def analyse(
     """Roll the checkpoint's policy out for one PPO rollout (``train.runner.num_steps_per_env`` steps of
     ``envs`` envs), split the gradient of its full-batch PPO loss and measure :func:`step_kl` at the
     checkpoint's learning rate and ``learning_rates``; returns the report dict."""
-    from rsl_rl.runners import OnPolicyRunner
-
-    from deltaloco.config import conf_dir
-    from deltaloco.evaluate import load_run_config
-    from deltaloco.evaluation.protocol import resolve_checkpoint
+    from deltaloco.analysis.checkpoint_runner import checkpoint_runner
     from deltaloco.provenance import device_name, git_commit, utc_now
-    from deltaloco.rl.runner import DeltaRunner
-    from deltaloco.train import build_env, rsl_rl_config
 
-    if envs < 1:
-        raise ValueError(f"envs must be a positive number of environments, got {envs}")
-    ref = resolve_checkpoint(target, iteration=iteration)
-    cfg = load_run_config(ref.run_dir, [f"env.num_envs={envs}", f"device={device}"])
-    torch.manual_seed(seed)
-    # No external log writer: a diagnostic adds nothing to the run's wandb / tensorboard logs.
-    cfg = OmegaConf.merge(
-        cfg, {"logger": None}, {"logger": OmegaConf.load(conf_dir() / "logger" / "none.yaml")}
-    )
-    env = build_env(cfg, device, "off")
-    with tempfile.TemporaryDirectory() as tmp:
-        runner = DeltaRunner(
-            env,
-            rsl_rl_config(cfg),
-            run_dir=Path(tmp),
-            device=device,
-            status={},
-            metrics=None,
-            evaluator=None,
-            eval_interval=int(cfg.train.eval_interval),
-            print_every=1,
-        )
-        # The weights only: the checkpoint's curriculum state belongs to its own number of envs.
-        OnPolicyRunner.load(runner, str(ref.path), None, True, device)
+    with checkpoint_runner(target, envs=envs, device=device, seed=seed, iteration=iteration) as loaded:
+        ref, cfg, env, runner = loaded.ref, loaded.cfg, loaded.env, loaded.runner
         alg = runner.alg
         obs = env.get_observations()
         with torch.inference_mode():

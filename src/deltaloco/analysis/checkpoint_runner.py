@@ -1,0 +1,73 @@
+"""A checkpoint's rsl-rl runner on a fresh training env, for the analysis diagnostics.
+
+:func:`checkpoint_runner` rebuilds the run's training env (its own ``config.yaml``, on ``envs``
+environments and ``device``, eager physics) and a :class:`~deltaloco.rl.runner.DeltaRunner` around it in a
+temporary directory, and loads the checkpoint's weights (not its curriculum state, which belongs to the
+run's own number of envs). Nothing is written into the run directory and no external logger is opened.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+
+@dataclass
+class LoadedCheckpoint:
+    """``ref``: the resolved checkpoint; ``cfg``: the run's config with ``envs``/``device`` merged in."""
+
+    ref: Any
+    cfg: DictConfig
+    env: Any
+    runner: Any
+
+
+@contextmanager
+def checkpoint_runner(
+    target: str | Path, *, envs: int, device: str = "cpu", seed: int = 0, iteration: int | None = None
+) -> Iterator[LoadedCheckpoint]:
+    """Yield the checkpoint's runner (see the module docstring).
+
+    Raises:
+        ValueError: ``envs`` < 1.
+        FileNotFoundError: no such run directory / checkpoint (from ``resolve_checkpoint``).
+    """
+    from rsl_rl.runners import OnPolicyRunner
+
+    from deltaloco.config import conf_dir
+    from deltaloco.evaluate import load_run_config
+    from deltaloco.evaluation.protocol import resolve_checkpoint
+    from deltaloco.rl.runner import DeltaRunner
+    from deltaloco.train import build_env, rsl_rl_config
+
+    if envs < 1:
+        raise ValueError(f"envs must be a positive number of environments, got {envs}")
+    ref = resolve_checkpoint(target, iteration=iteration)
+    cfg = load_run_config(ref.run_dir, [f"env.num_envs={envs}", f"device={device}"])
+    torch.manual_seed(seed)
+    # No external log writer: a diagnostic adds nothing to the run's wandb / tensorboard logs.
+    cfg = OmegaConf.merge(
+        cfg, {"logger": None}, {"logger": OmegaConf.load(conf_dir() / "logger" / "none.yaml")}
+    )
+    env = build_env(cfg, device, "off")
+    with tempfile.TemporaryDirectory() as tmp:
+        runner = DeltaRunner(
+            env,
+            rsl_rl_config(cfg),
+            run_dir=Path(tmp),
+            device=device,
+            status={},
+            metrics=None,
+            evaluator=None,
+            eval_interval=int(cfg.train.eval_interval),
+            print_every=1,
+        )
+        OnPolicyRunner.load(runner, str(ref.path), None, True, device)
+        yield LoadedCheckpoint(ref=ref, cfg=cfg, env=env, runner=runner)

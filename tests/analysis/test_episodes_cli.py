@@ -1,0 +1,41 @@
+"""``python -m deltaloco.analysis.episodes`` on a real tiny CPU training run (slow: physics + PPO)."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from smoke_runs import smoke_run
+
+from deltaloco.analysis import episodes
+
+
+@pytest.mark.slow
+def test_episode_table_of_a_real_run(tmp_path, capsys):
+    runs = smoke_run(tmp_path, "train.max_iterations=1", "encoder=mlp")
+    (run,) = runs.iterdir()
+    out = tmp_path / "episodes.csv"
+    # 400 policy steps are one 4 s episode at 100 Hz: every env ends at least one
+    assert episodes.main([str(run), "--envs", "3", "--steps", "400", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "sampled actions" in text and "timeout_travel_ratio" in text
+    df = pd.read_csv(out, comment="#")
+    assert list(df.columns) == list(episodes.COLUMNS) and len(df) >= 3
+    assert (df["travel_ratio"] - df["travelled_m"] / df["expected_m"]).abs().max() < 1e-4
+    assert (df["expected_m"] - (df["v_x"] ** 2 + df["v_y"] ** 2) ** 0.5 * df["time_s"]).abs().max() < 1e-4
+    # the curriculum's rule, as the training counted it
+    rule = (df["travel_ratio"] >= 0.8) & ~df["failed"]
+    assert (df["success"] == rule).all()
+    assert (
+        df["stage"].between(1, 10).all() and (df["time_s"] > 0).all() and (df["time_s"] <= 4.0 + 1e-6).all()
+    )
+    header = out.read_text().splitlines()[0]
+    assert header.startswith("# checkpoint: ") and "model_0.pt" in header
+    summary = episodes.summarise(df)
+    assert summary.iloc[-1]["terrain"] == "all" and summary.iloc[-1]["episodes"] == len(df)
+    # the action mean runs too; an existing table is never overwritten; a missing run is a clear error
+    assert episodes.main([str(run), "--envs", "2", "--steps", "5", "--deterministic"]) == 0
+    assert "action mean" in capsys.readouterr().out
+    assert episodes.main([str(run), "--envs", "3", "--out", str(out)]) == 2
+    assert "never overwritten" in capsys.readouterr().err
+    assert episodes.main([str(tmp_path / "nope")]) == 2
+    assert "no such run directory" in capsys.readouterr().err
