@@ -117,6 +117,16 @@ def test_travel_ratio_per_type_over_ended_episodes():
     )
     m = cur.metrics()
     assert m["curriculum/travel_ratio/a"].item() == pytest.approx(4.0 / 8.0)
+    # an episode that overshoots (a body flung by the solver) counts as its expected travel, no more
+    cur.terrain_type.copy_(torch.tensor([0, 0, 1]))
+    cur.end_episodes(
+        torch.tensor([True, True, False]),
+        command=command,
+        episode_time=t,
+        displacement_xy=torch.tensor([[1000.0, 0.0], [0.0, 0.5], [0.0, 0.0]]),
+        failed=torch.ones(3, dtype=torch.bool),
+    )
+    assert cur.metrics()["curriculum/travel_ratio/a"].item() == pytest.approx((4.0 + 0.5) / (4.0 + 2.0))
     assert m["curriculum/travel_ratio/b"].item() == pytest.approx(1.5 / 2.0)
     # the sums restart after each metrics() call: no episodes -> NaN, not 0
     assert torch.isnan(cur.metrics()["curriculum/travel_ratio/a"])

@@ -91,6 +91,8 @@ def learning_curve(metrics: pd.DataFrame, out: Path, *, title: str, success_rati
                 axes[2, col].plot(x, ratio, label=t)
         if travel:
             axes[2, col].axhline(success_ratio, color="k", ls=":", lw=1, label="success rule")
+            # runs logged before the per-episode cap can hold solver blow-ups far above 1: off the scale
+            axes[2, col].set_ylim(0.0, 1.2)
         axes[0, col].plot(x, metrics["curriculum/mean_stage"], "k--", lw=2, label="mean")
         if "episode_length" in metrics:
             axes[-1, col].plot(

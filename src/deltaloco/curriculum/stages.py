@@ -213,13 +213,12 @@ class StageCurriculum:
             command=command, episode_time=episode_time, displacement_xy=displacement_xy, failed=failed
         )
         ended = done.float()
+        expected = torch.linalg.vector_norm(command[:, :2], dim=-1) * episode_time
+        # capped at the expected travel per episode: a body flung off by the solver must not swamp the sum
+        travelled = torch.minimum(torch.linalg.vector_norm(displacement_xy, dim=-1), expected)
         # before update(): it draws the ending envs' next terrain type
-        self._travelled.index_add_(
-            0, self.terrain_type, torch.linalg.vector_norm(displacement_xy, dim=-1) * ended
-        )
-        self._expected.index_add_(
-            0, self.terrain_type, torch.linalg.vector_norm(command[:, :2], dim=-1) * episode_time * ended
-        )
+        self._travelled.index_add_(0, self.terrain_type, travelled * ended)
+        self._expected.index_add_(0, self.terrain_type, expected * ended)
         self.update(done, success)
         return success
 
@@ -229,9 +228,9 @@ class StageCurriculum:
         Keys: ``curriculum/stage/<type>`` (mean stage over all envs' table entries),
         ``curriculum/success_ema/<type>`` (sampler EMA; per-call rate when no sampler),
         ``curriculum/prob/<type>``, ``curriculum/episodes/<type>`` (episodes ended since the last call),
-        ``curriculum/travel_ratio/<type>`` (summed base displacement over summed expected travel
-        ``|v_cmd_xy| * t`` of the episodes ended since the last call, NaN if none: how far a policy that
-        never meets the success rule is from it), ``curriculum/mean_stage`` (mean over envs of their
+        ``curriculum/travel_ratio/<type>`` (summed base displacement, each capped at its own expected
+        travel, over summed expected travel ``|v_cmd_xy| * t`` of the episodes ended since the last call,
+        in [0, 1], NaN if none: how far a policy that never meets the success rule is from it), ``curriculum/mean_stage`` (mean over envs of their
         current stage).
         """
         mean_stage = self.stage_table.float().mean(dim=0)
