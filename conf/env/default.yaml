@@ -71,6 +71,10 @@ terminations:
   bad_orientation:
     _target_: deltaloco.envs.terminations.bad_orientation
     params: {max_tilt: 1.2}                                 # [rad]
+  # solver blow-up guard, far above anything the robot does (docs/environment.md "Terminations")
+  implausible_state:
+    _target_: deltaloco.envs.terminations.implausible_state
+    params: {max_lin_vel: 10.0, max_ang_vel: 40.0, max_joint_vel: 150.0, max_joint_offset: 6.3}  # m/s, rad/s, rad/s, rad
 
 # Per-env randomisation at reset (uniform ranges).
 randomization:

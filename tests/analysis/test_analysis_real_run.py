@@ -13,6 +13,7 @@ from deltaloco.analysis import run_summary
 from deltaloco.analysis.runs import load_runs
 from deltaloco.analysis.settings import build_settings
 from deltaloco.analysis.tables import build_efficiency, build_sim
+from deltaloco.obs_layout import PROPRIO_TERMS
 
 
 @pytest.mark.slow
@@ -45,6 +46,9 @@ def test_tables_from_a_real_smoke_run(tmp_path):
     # logged every iteration (NaN while no episode of that terrain ended), summarised per terrain
     assert {f"curriculum/travel_ratio/{t}" for t in run_set_terrains(run)} <= set(run.metrics.columns)
     assert set(summary["final_travel_ratio"]) == set(run_set_terrains(run))
+    # the latest checkpoint's observation normaliser, per proprioceptive term: sane after 3 small iterations
+    std = summary["obs_normaliser_std"]
+    assert list(std) == [name for name, _ in PROPRIO_TERMS] and all(0.0 <= v < 100.0 for v in std.values())
     assert (pub / "learning_curve.png").stat().st_size > 0
     assert run_summary.main([str(run.path), "--out", str(pub)]) == 2
 

@@ -68,6 +68,21 @@ def test_failure_is_not_a_time_out(env):
     assert failed
 
 
+def test_flung_body_ends_the_episode_before_its_state_is_observed(env):
+    # A solver blow-up, staged: env 0's base moving at 50 m/s. The guard ends the episode as a failure in
+    # that step, and the observation returned (what the policy and the normaliser see) is the reset one.
+    env.step(torch.zeros(2, 12))
+    snap = env.sim.snapshot()
+    snap["root_vel"][0] = torch.tensor([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    env.sim.reset(torch.tensor([True, False]), **snap)
+    obs, _, done, extras = env.step(torch.zeros(2, 12))
+    k = env.terminations.names.index("implausible_state")
+    assert env.terminations.flags[k].tolist() == [True, False]
+    assert bool(done[0]) and not bool(extras["time_outs"][0])
+    lin_vel_b = obs["critic"][0, 6:9]  # the clean proprioception: projected gravity, angular, linear velocity
+    assert float(lin_vel_b.norm()) < 1.0
+
+
 def test_nan_observation_raises_named_error(env):
     env.sim.joint_vel[1, 3] = float("nan")
     env._refresh_state()

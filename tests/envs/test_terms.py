@@ -174,6 +174,33 @@ def test_terminations_failure_vs_time_out():
     assert tm.compute(s)[0].tolist() == [True, True, True]
 
 
+def test_implausible_state_trips_on_each_limit_and_on_non_finite():
+    n = 7
+    s = SimpleNamespace(
+        base_lin_vel_w=torch.full((n, 3), 0.5),
+        base_ang_vel_b=torch.full((n, 3), 1.0),
+        joint_vel=torch.full((n, 12), 5.0),
+        joint_pos=torch.full((n, 12), 0.6),
+        q_nom=torch.full((12,), 0.5),
+    )
+    s.base_lin_vel_w[1, 0] = 10.5  # m/s
+    s.base_ang_vel_b[2] = torch.tensor([30.0, 30.0, 0.0])  # |w| 42.4 rad/s
+    s.joint_vel[3, 7] = -151.0
+    s.joint_pos[4, 2] = 0.5 + 6.4  # a joint that went round once
+    s.joint_vel[5, 0] = float("nan")
+    s.base_lin_vel_w[6] = torch.tensor([7.0, 7.0, 0.0])  # 9.9 m/s: fast but under the limit
+    limits = dict(max_lin_vel=10.0, max_ang_vel=40.0, max_joint_vel=150.0, max_joint_offset=6.3)
+    assert terminations.implausible_state(s, **limits).tolist() == [
+        False,
+        True,
+        True,
+        True,
+        True,
+        True,
+        False,
+    ]
+
+
 def test_proprioception_order_and_observation_groups():
     n = 2
     parts = dict(

@@ -1,7 +1,8 @@
 """``python -m deltaloco.analysis.run_summary <run dir> --out results/runs/<name>``: publish one run.
 
 Writes, from the run directory alone (nothing is typed in): ``summary.json`` (iterations, env steps, wall
-time, card, commit, final mean stage and success rate per terrain), a copy of ``metrics.csv`` and
+time, card, commit, final mean stage and success rate per terrain, the observation normaliser's largest
+std per proprioceptive term at the latest checkpoint), a copy of ``metrics.csv`` and
 ``config.yaml``, and ``learning_curve.png`` (mean curriculum stage and success EMA per terrain vs
 iterations and vs env steps). Refuses to overwrite an existing summary unless ``--force``.
 """
@@ -32,6 +33,29 @@ def _last(metrics: pd.DataFrame, column: str) -> float | None:
     return None if values.empty else float(values.iloc[-1])
 
 
+def normaliser_std(run_dir: Path) -> dict[str, float] | None:
+    """Largest running standard deviation per proprioceptive term (``deltaloco.obs_layout``) in the actor's
+    observation normaliser of the run's latest checkpoint, in the term's SI unit; None without one. A
+    solver blow-up that reached the normaliser shows here as a velocity std of hundreds or thousands."""
+    import torch
+
+    from deltaloco.obs_layout import PROPRIO_TERMS
+
+    ckpts = sorted((run_dir / "checkpoints").glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    if not ckpts:
+        return None
+    state = torch.load(ckpts[-1], map_location="cpu", weights_only=False).get("actor_state_dict", {})
+    var = state.get("obs_normalizer._var")
+    if var is None:
+        return None
+    std = var.flatten().clamp(min=0.0).sqrt()
+    out, start = {}, 0
+    for name, n in PROPRIO_TERMS:
+        out[name] = round(float(std[start : start + n].max()), 4)
+        start += n
+    return out
+
+
 def summarise(run_dir: Path) -> dict:
     """The ``summary.json`` content of ``run_dir`` (see the module docstring)."""
     metrics = load_metrics(run_dir / "metrics.csv")
@@ -58,6 +82,7 @@ def summarise(run_dir: Path) -> dict:
         "final_travel_ratio": {t: _last(metrics, f"curriculum/travel_ratio/{t}") for t in terrains}
         if any(f"curriculum/travel_ratio/{t}" in metrics for t in terrains)
         else None,
+        "obs_normaliser_std": normaliser_std(run_dir),
         "final_eval_sr": {c.split("/", 1)[1]: _last(metrics, c) for c in evals} or None,
         # every process that trained the run (card, commit, iterations), when status.json has them
         "segments": status.get("segments"),

@@ -3,8 +3,9 @@
 Each failure condition is a pure function ``cond(env, **params) -> Tensor (N,) bool`` chosen by
 ``_target_`` in ``conf/env/*.yaml: terminations`` (entries ``{_target_, params}``). The state read from
 ``env``: ``base_pos_w (N, 3)``, ``projected_gravity (N, 3)``, ``failure_contact (N, B) bool`` (base and thigh
-bodies touched anything during the policy step), ``terrain`` (``height(xy)``),
-``episode_length_buf (N,)`` and ``max_episode_length``.
+bodies touched anything during the policy step), ``terrain`` (``height(xy)``), ``base_lin_vel_w (N, 3)``,
+``base_ang_vel_b (N, 3)``, ``joint_pos``/``joint_vel (N, 12)``, ``q_nom (12,)``, ``episode_length_buf (N,)``
+and ``max_episode_length``.
 """
 
 from __future__ import annotations
@@ -47,6 +48,23 @@ def base_too_low(env: Any, *, min_height: float) -> torch.Tensor:
 def bad_orientation(env: Any, *, max_tilt: float) -> torch.Tensor:
     """Tilt of the base z axis from the world vertical beyond ``max_tilt`` [rad]."""
     return -env.projected_gravity[:, 2] < math.cos(max_tilt)
+
+
+def implausible_state(
+    env: Any, *, max_lin_vel: float, max_ang_vel: float, max_joint_vel: float, max_joint_offset: float
+) -> torch.Tensor:
+    """Solver blow-up guard: base speed beyond ``max_lin_vel`` [m/s], base angular speed beyond
+    ``max_ang_vel`` [rad/s], a joint faster than ``max_joint_vel`` [rad/s] or further than
+    ``max_joint_offset`` [rad] from its nominal angle, or a non-finite one of these. Limits far above what
+    the robot can do: only a state the solver threw away trips it. The episode ends in the same step, so
+    the state never reaches the policy or rsl-rl's running observation normaliser, whose variance a single
+    such sample inflates by orders of magnitude for the rest of the run."""
+    lin = torch.linalg.vector_norm(env.base_lin_vel_w, dim=-1)
+    ang = torch.linalg.vector_norm(env.base_ang_vel_b, dim=-1)
+    jv = env.joint_vel.abs().amax(dim=-1)
+    jp = (env.joint_pos - env.q_nom).abs().amax(dim=-1)
+    bad = (lin > max_lin_vel) | (ang > max_ang_vel) | (jv > max_joint_vel) | (jp > max_joint_offset)
+    return bad | ~torch.isfinite(lin + ang + jv + jp)
 
 
 def time_out(env: Any) -> torch.Tensor:
