@@ -8,6 +8,8 @@ run's own number of envs). Nothing is written into the run directory and no exte
 
 from __future__ import annotations
 
+import argparse
+import sys
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -71,3 +73,21 @@ def checkpoint_runner(
         )
         OnPolicyRunner.load(runner, str(ref.path), None, True, device)
         yield LoadedCheckpoint(ref=ref, cfg=cfg, env=env, runner=runner)
+
+
+def add_checkpoint_args(parser: argparse.ArgumentParser, *, out_help: str) -> None:
+    """The options every checkpoint diagnostic takes: target, --iteration, --envs, --device, --seed, --out."""
+    parser.add_argument("target", help="a run directory (latest checkpoint) or a checkpoints/model_<it>.pt")
+    parser.add_argument("--iteration", type=int, default=None, help="that checkpoint of the run directory")
+    parser.add_argument("--envs", type=int, default=64, help="environments (default 64)")
+    parser.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None, help=out_help)
+
+
+def existing_output(out: Path | None) -> bool:
+    """True (with the error printed) when ``out`` exists: a diagnostic's output is never overwritten."""
+    if out is not None and out.exists():
+        print(f"error: {out} exists; it is never overwritten: choose a new path", file=sys.stderr)
+        return True
+    return False

@@ -25,6 +25,8 @@ from typing import Any
 import pandas as pd
 import torch
 
+from deltaloco.analysis.checkpoint_runner import add_checkpoint_args, existing_output
+
 COLUMNS = (
     "terrain",
     "stage",
@@ -140,17 +142,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m deltaloco.analysis.episodes", description=__doc__.split("\n")[0]
     )
-    p.add_argument("target", help="a run directory (latest checkpoint) or a checkpoints/model_<it>.pt")
-    p.add_argument("--iteration", type=int, default=None, help="that checkpoint of the run directory")
-    p.add_argument("--envs", type=int, default=64, help="environments (default 64)")
+    add_checkpoint_args(p, out_help="write the per-episode table to this new CSV")
     p.add_argument("--steps", type=int, default=450, help="policy steps to roll out (default 450)")
     p.add_argument("--deterministic", action="store_true", help="the action mean instead of samples")
-    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=None, help="write the per-episode table to this new CSV")
     args = p.parse_args(argv)
-    if args.out is not None and args.out.exists():
-        print(f"error: {args.out} exists; it is never overwritten: choose a new path", file=sys.stderr)
+    if existing_output(args.out):
         return 2
     try:
         df, meta = record(

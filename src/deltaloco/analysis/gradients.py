@@ -30,6 +30,8 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
+from deltaloco.analysis.checkpoint_runner import add_checkpoint_args, existing_output
+
 GROUPS = ("encoder", "actor_head", "critic_head")
 TERMS = ("surrogate", "value", "entropy")
 
@@ -199,11 +201,7 @@ def render(report: dict[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("target", help="a run directory (latest checkpoint) or a checkpoints/model_<it>.pt")
-    p.add_argument("--iteration", type=int, default=None, help="that checkpoint of the run directory")
-    p.add_argument("--envs", type=int, default=64, help="environments of the rollout (default 64)")
-    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    p.add_argument("--seed", type=int, default=0)
+    add_checkpoint_args(p, out_help="write the report to this new JSON file")
     p.add_argument(
         "--lr",
         type=float,
@@ -211,10 +209,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=[],
         help="learning rates to measure one step's KL at, besides the checkpoint's",
     )
-    p.add_argument("--out", type=Path, default=None, help="write the report to this new JSON file")
     args = p.parse_args(argv)
-    if args.out is not None and args.out.exists():
-        print(f"error: {args.out} exists; it is never overwritten: choose a new path", file=sys.stderr)
+    if existing_output(args.out):
         return 2
     try:
         report = analyse(
