@@ -56,8 +56,7 @@ class EpisodeRecorder:
         success = self._end(done, **kw)
         d = done.bool()
         cmd, t = kw["command"], kw["episode_time"]
-        travelled = torch.linalg.vector_norm(kw["displacement_xy"], dim=-1)
-        expected = torch.linalg.vector_norm(cmd[:, :2], dim=-1) * t
+        travelled, expected = cur.travel_distances(cmd, t, kw["displacement_xy"])
         ratio = travelled / expected.clamp(min=1e-9)
         cols = (types, stage, cmd[:, 0], cmd[:, 1], cmd[:, 2], t, travelled, expected, ratio)
         row = torch.stack([c.float() for c in cols] + [kw["failed"].float(), success.float()], dim=-1)

@@ -39,12 +39,14 @@ def normaliser_std(run_dir: Path) -> dict[str, float] | None:
     solver blow-up that reached the normaliser shows here as a velocity std of hundreds or thousands."""
     import torch
 
+    from deltaloco.evaluation.protocol import resolve_checkpoint
     from deltaloco.obs_layout import PROPRIO_TERMS
 
-    ckpts = sorted((run_dir / "checkpoints").glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
-    if not ckpts:
+    try:
+        ckpt = resolve_checkpoint(run_dir).path
+    except (FileNotFoundError, ValueError):
         return None
-    state = torch.load(ckpts[-1], map_location="cpu", weights_only=False).get("actor_state_dict", {})
+    state = torch.load(ckpt, map_location="cpu", weights_only=False).get("actor_state_dict", {})
     var = state.get("obs_normalizer._var")
     if var is None:
         return None

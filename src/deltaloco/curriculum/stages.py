@@ -144,8 +144,18 @@ class StageCurriculum:
             displacement_xy: ``(N, 2)`` base position at the end minus at the start, world frame [m].
             failed: ``(N,)`` bool failure termination (fall, bad contact), False on time-out.
         """
-        expected = torch.linalg.vector_norm(command[:, :2], dim=-1) * episode_time
+        return self._success(*self.travel_distances(command, episode_time, displacement_xy), failed)
+
+    @staticmethod
+    def travel_distances(
+        command: torch.Tensor, episode_time: torch.Tensor, displacement_xy: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(travelled, expected)``, both ``(N,)`` [m]: ``|displacement_xy|`` and ``|v_cmd_xy| * t`` (arguments
+        as in :meth:`episode_success`)."""
         travelled = torch.linalg.vector_norm(displacement_xy, dim=-1)
+        return travelled, torch.linalg.vector_norm(command[:, :2], dim=-1) * episode_time
+
+    def _success(self, travelled: torch.Tensor, expected: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
         success = travelled >= self.success_ratio * expected
         if self.fail_on_termination:
             success = success & ~failed.bool()
@@ -209,15 +219,12 @@ class StageCurriculum:
     ) -> torch.Tensor:
         """:meth:`episode_success` then :meth:`update`; returns the ``(N,)`` success mask. Also adds the
         ending episodes' travelled and expected distances [m] to their terrain type's travel-ratio sums."""
-        success = self.episode_success(
-            command=command, episode_time=episode_time, displacement_xy=displacement_xy, failed=failed
-        )
+        travelled, expected = self.travel_distances(command, episode_time, displacement_xy)
+        success = self._success(travelled, expected, failed)
         ended = done.float()
-        expected = torch.linalg.vector_norm(command[:, :2], dim=-1) * episode_time
-        # capped at the expected travel per episode: a body flung off by the solver must not swamp the sum
-        travelled = torch.minimum(torch.linalg.vector_norm(displacement_xy, dim=-1), expected)
-        # before update(): it draws the ending envs' next terrain type
-        self._travelled.index_add_(0, self.terrain_type, travelled * ended)
+        # capped at the expected travel per episode: a body flung off by the solver must not swamp the sum;
+        # added before update(), which draws the ending envs' next terrain type
+        self._travelled.index_add_(0, self.terrain_type, torch.minimum(travelled, expected) * ended)
         self._expected.index_add_(0, self.terrain_type, expected * ended)
         self.update(done, success)
         return success
@@ -230,8 +237,8 @@ class StageCurriculum:
         ``curriculum/prob/<type>``, ``curriculum/episodes/<type>`` (episodes ended since the last call),
         ``curriculum/travel_ratio/<type>`` (summed base displacement, each capped at its own expected
         travel, over summed expected travel ``|v_cmd_xy| * t`` of the episodes ended since the last call,
-        in [0, 1], NaN if none: how far a policy that never meets the success rule is from it), ``curriculum/mean_stage`` (mean over envs of their
-        current stage).
+        in [0, 1], NaN if none: how far a policy that never meets the success rule is from it),
+        ``curriculum/mean_stage`` (mean over envs of their current stage).
         """
         mean_stage = self.stage_table.float().mean(dim=0)
         if self.sampler is not None:
@@ -239,15 +246,16 @@ class StageCurriculum:
         else:
             success = self._successes / self._episodes.clamp(min=1.0)
         probs = self.probs
+        travel = torch.where(
+            self._expected > 0, self._travelled / self._expected.clamp(min=1e-9), float("nan")
+        )
         out: dict[str, torch.Tensor] = {"curriculum/mean_stage": self.stage.float().mean()}
         for k, name in enumerate(self.terrain_types):
             out[f"curriculum/stage/{name}"] = mean_stage[k]
             out[f"curriculum/success_ema/{name}"] = success[k]
             out[f"curriculum/prob/{name}"] = probs[k]
             out[f"curriculum/episodes/{name}"] = self._episodes[k].clone()
-            out[f"curriculum/travel_ratio/{name}"] = torch.where(
-                self._expected[k] > 0, self._travelled[k] / self._expected[k].clamp(min=1e-9), float("nan")
-            )
+            out[f"curriculum/travel_ratio/{name}"] = travel[k]
         self._episodes.zero_()
         self._successes.zero_()
         self._travelled.zero_()
