@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from deltaloco.terrain import EVAL_ONLY_ELEMENTS, build_courses
+from deltaloco.terrain import EVAL_ONLY_ELEMENTS, at_stage, build_courses
 
 EXPECTED = {
     "course_1": {"gaps", "stepping_stones", "stairs"},
@@ -60,7 +60,8 @@ def test_holes_and_gaps_are_deep_and_not_steppable(courses, terrain_cfg):
         r, c = rows_of(courses, seg.tile), cols_between(courses, seg.x_start, seg.x_end)
         h, s = courses.heights[r, c], courses.steppable[r, c]
         assert (~s).any(), seg.type_name
-        assert h[~s].max() <= h[s].min() - 0.5 * terrain_cfg.pit_depth, seg.type_name
+        depth = at_stage(terrain_cfg.pit_depth, seg.stage)
+        assert h[~s].max() <= h[s].min() - 0.5 * depth, seg.type_name
 
 
 def test_joins_are_continuous(courses):

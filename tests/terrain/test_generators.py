@@ -121,7 +121,7 @@ def test_gaps_stage10(generators, spec, terrain_cfg):
     lo, hi = param(terrain_cfg, "gaps", "platform_min"), param(terrain_cfg, "gaps", "platform_max")
     assert plat.min() >= lo - spec.resolution and plat.max() <= hi + spec.resolution
     var = param(terrain_cfg, "gaps", "height_variation")
-    assert np.all(h[~s] <= -terrain_cfg.pit_depth + var) and np.all(np.abs(h[s]) <= var)
+    assert np.all(h[~s] <= -spec.pit_depth_at(MAX_STAGE) + var) and np.all(np.abs(h[s]) <= var)
 
 
 @pytest.mark.parametrize("name", ["stepping_stones", "fine_stepping_stones"])
@@ -171,7 +171,7 @@ def test_grid_stones_stage10(generators, spec, terrain_cfg):
 def test_mask_marks_tops_steppable_and_pits_not(generators, spec, terrain_cfg, name):
     for stage in (1, MAX_STAGE):
         tile = make(generators, spec, name, stage)
-        deep = tile.heights < -0.5 * terrain_cfg.pit_depth
+        deep = tile.heights < -0.5 * spec.pit_depth_at(stage)
         assert np.array_equal(tile.steppable, ~deep)
         assert deep.any()
 
@@ -216,3 +216,25 @@ def test_stage_values_interpolate_linearly():
         at_stage([0, 1], 11)
     with pytest.raises(ValueError, match="pair"):
         at_stage([0, 1, 2], 3)
+
+
+@pytest.mark.parametrize("name", DISCRETE)
+def test_pits_deepen_with_stage(generators, spec, name):
+    # pits lie exactly pit_depth_at(stage) below the stone / platform tops (no height variation at stage 1)
+    depths = [spec.pit_depth_at(stage) for stage in range(1, MAX_STAGE + 1)]
+    assert np.all(np.diff(depths) > 0) and depths[0] < 0.1 and depths[-1] == pytest.approx(1.0)
+    tile = make(generators, spec, name, 1)
+    h, s = body(tile, spec)
+    np.testing.assert_allclose(h[~s], -depths[0], atol=1e-6)
+    stage10 = make(generators, spec, name, MAX_STAGE)
+    h10, s10 = body(stage10, spec)
+    assert h10[~s10].max() < -0.9
+
+
+def test_pit_depth_must_be_positive_number_or_pair(spec):
+    from dataclasses import replace
+
+    for bad in (0.0, -1.0, [0.05, 0.0], [0.1, 0.5, 1.0]):
+        with pytest.raises(ValueError, match="pit_depth"):
+            replace(spec, pit_depth=bad)
+    assert replace(spec, pit_depth=0.3).pit_depth_at(7) == pytest.approx(0.3)

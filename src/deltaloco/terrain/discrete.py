@@ -1,7 +1,7 @@
 """Generators of the three discrete training terrains: gaps, stepping stones, grid stones.
 
 Signature ``f(stage, rng, *, spec, **params) -> Tile`` as in :mod:`deltaloco.terrain.continuous`. Everything
-that is not a platform or stone top lies ``spec.pit_depth`` below the local surface and is marked not
+that is not a platform or stone top lies ``spec.pit_depth_at(stage)`` below the local surface and is marked not
 steppable, so a foot that misses sinks and the episode fails. The fine-grained stepping stones are
 :func:`stepping_stones` with half the stone radius (a second config entry, no second generator).
 """
@@ -66,7 +66,7 @@ def gaps(
     k = np.searchsorted(starts, x, side="right") - 1
     in_gap = (k >= 0) & (x - starts[np.maximum(k, 0)] < w)
     level = np.where(k >= 0, levels[np.maximum(k, 0)], 0.0)
-    profile = np.where(in_gap, level - spec.pit_depth, level)
+    profile = np.where(in_gap, level - spec.pit_depth_at(stage), level)
     shape = spec.shape
     return make_tile(
         spec,
@@ -133,7 +133,7 @@ def stepping_stones(
     )
     on_stone = inside.any(-1)
     stone_top = np.take_along_axis(top[jy, jx], inside.argmax(-1)[..., None], -1)[..., 0]
-    ground = grade * np.maximum(X - spec.pad_length, 0.0) - spec.pit_depth
+    ground = grade * np.maximum(X - spec.pad_length, 0.0) - spec.pit_depth_at(stage)
     h = np.where(on_stone, stone_top, ground)
     return make_tile(
         spec,
@@ -182,5 +182,5 @@ def grid_stones(
     levels = rng.uniform(-hvar, hvar, size=(iy.max() + 1, ix.max() + 1))
     checker = ((iy[:, None] + ix[None, :]) % 2) * alt
     on_stone = in_y[:, None] & in_x[None, :]
-    h = np.where(on_stone, levels[iy[:, None], ix[None, :]] + checker, -spec.pit_depth)
+    h = np.where(on_stone, levels[iy[:, None], ix[None, :]] + checker, -spec.pit_depth_at(stage))
     return make_tile(spec, h, on_stone, end_height=0.0, elements=("grid_stones",))

@@ -5,8 +5,9 @@
 - :func:`curved_gaps`: elevated platforms separated by gaps whose edges curve across the strip
   (course 4; the course reaches the elevated level with a stair flight before it).
 
-Same signature and conventions as the training generators; holes and gaps drop ``spec.pit_depth`` below
-the local surface and are not steppable.
+Same signature and conventions as the training generators; holes and gaps drop the stage-10 pit depth
+(``spec.pit_depth_at(MAX_STAGE)``) below the local surface at every stage (evaluation-only elements have no
+curriculum) and are not steppable.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from deltaloco.terrain.discrete import gap_layout
-from deltaloco.terrain.tile import Tile, TileSpec, at_stage, make_tile
+from deltaloco.terrain.tile import MAX_STAGE, Tile, TileSpec, at_stage, make_tile
 
 Param = float | Sequence[float]
 
@@ -78,7 +79,7 @@ def terraced_holes(
     phi = np.arctan2(v, u)[..., None]
     boundary = 1 + (amp[:, None, None, :] * np.cos(harmonics * phi + phase[:, None, None, :])).sum(-1)
     hole = (u * u + v * v < boundary * boundary).any(0) if n else np.zeros(spec.shape, bool)
-    h = np.where(hole, level - spec.pit_depth, level)
+    h = np.where(hole, level - spec.pit_depth_at(MAX_STAGE), level)
     return make_tile(
         spec,
         h,
@@ -125,5 +126,5 @@ def curved_gaps(
     edge = starts[:, None] + amp * np.sin(2 * np.pi * y[None, :] / lam + phase[:, None])
     d = x[None, None, :] - edge[:, :, None]
     in_gap = ((d >= 0) & (d < w)).any(0)
-    h = np.where(in_gap, -spec.pit_depth, 0.0)
+    h = np.where(in_gap, -spec.pit_depth_at(MAX_STAGE), 0.0)
     return make_tile(spec, h, ~in_gap, end_height=0.0, elements=("elevated_platforms", "curved_gaps"))

@@ -35,14 +35,16 @@ class TileSpec:
         width: extent along y [m].
         resolution: grid spacing, the same in x and y [m].
         pad_length: flat spawn pad at level 0 at the start of the tile [m].
-        pit_depth: how far gaps and the space between stones lie below the local surface [m].
+        pit_depth: how far gaps and the space between stones lie below the local surface [m]: a number,
+            or a ``(stage_1, stage_10)`` pair interpolated like every difficulty parameter
+            (:meth:`pit_depth_at`).
     """
 
     length: float = 6.0
     width: float = 4.0
     resolution: float = 0.02
     pad_length: float = 1.0
-    pit_depth: float = 1.0
+    pit_depth: float | tuple[float, float] = 1.0
 
     @classmethod
     def from_terrain_config(cls, cfg: Any) -> TileSpec:
@@ -54,19 +56,24 @@ class TileSpec:
             width=float(grid["tile_width"]),
             resolution=float(cfg["resolution"]),
             pad_length=float(grid["pad_length"]),
-            pit_depth=float(cfg["pit_depth"]),
+            pit_depth=pit_depth_value(cfg["pit_depth"]),
         )
 
     def __post_init__(self) -> None:
-        for name in ("length", "width", "resolution", "pit_depth"):
+        for name in ("length", "width", "resolution"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"TileSpec.{name} must be > 0, got {getattr(self, name)}")
+        object.__setattr__(self, "pit_depth", pit_depth_value(self.pit_depth))
         if not 0 <= self.pad_length < self.length:
             raise ValueError(
                 f"TileSpec.pad_length must be in [0, length={self.length}), got {self.pad_length}"
             )
         if self.length < 4 * self.resolution or self.width < 4 * self.resolution:
             raise ValueError(f"TileSpec length/width must span at least 4 cells of {self.resolution} m")
+
+    def pit_depth_at(self, stage: int) -> float:
+        """Pit depth below the local surface at ``stage`` [m]."""
+        return at_stage(self.pit_depth, stage, name="pit_depth")
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -136,6 +143,21 @@ def at_stage(value: float | Sequence[float], stage: int, *, name: str = "value")
         raise ValueError(f"{name} must be a number or a [stage_1, stage_{MAX_STAGE}] pair, got {value!r}")
     t = (int(stage) - 1) / (MAX_STAGE - 1)
     return float(pair[0] + t * (pair[1] - pair[0]))
+
+
+def pit_depth_value(value: Any) -> float | tuple[float, float]:
+    """A validated ``pit_depth``: a positive number, or a ``[stage_1, stage_10]`` pair of positive numbers."""
+    if isinstance(value, int | float):
+        depths: tuple[float, ...] = (float(value),)
+    else:
+        depths = tuple(float(v) for v in value)
+        if len(depths) != 2:
+            raise ValueError(
+                f"pit_depth must be a number or a [stage_1, stage_{MAX_STAGE}] pair, got {value!r}"
+            )
+    if not all(d > 0 for d in depths):
+        raise ValueError(f"pit_depth must be > 0 at every stage, got {value!r}")
+    return depths[0] if len(depths) == 1 else (depths[0], depths[1])
 
 
 def make_tile(
