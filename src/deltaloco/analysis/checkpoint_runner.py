@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,9 +33,17 @@ class LoadedCheckpoint:
 
 @contextmanager
 def checkpoint_runner(
-    target: str | Path, *, envs: int, device: str = "cpu", seed: int = 0, iteration: int | None = None
+    target: str | Path,
+    *,
+    envs: int,
+    device: str = "cpu",
+    seed: int = 0,
+    iteration: int | None = None,
+    overrides: Sequence[str] = (),
 ) -> Iterator[LoadedCheckpoint]:
-    """Yield the checkpoint's runner (see the module docstring).
+    """Yield the checkpoint's runner (see the module docstring). ``overrides`` (``key=value``, e.g.
+    ``terrain.pit_depth=[0.05,1.0]``) are merged into a new config over the run's: the same policy on
+    another env setting (the run directory is not touched).
 
     Raises:
         ValueError: ``envs`` < 1.
@@ -52,7 +60,7 @@ def checkpoint_runner(
     if envs < 1:
         raise ValueError(f"envs must be a positive number of environments, got {envs}")
     ref = resolve_checkpoint(target, iteration=iteration)
-    cfg = load_run_config(ref.run_dir, [f"env.num_envs={envs}", f"device={device}"])
+    cfg = load_run_config(ref.run_dir, [*overrides, f"env.num_envs={envs}", f"device={device}"])
     torch.manual_seed(seed)
     # No external log writer: a diagnostic adds nothing to the run's wandb / tensorboard logs.
     cfg = OmegaConf.merge(
@@ -76,13 +84,22 @@ def checkpoint_runner(
 
 
 def add_checkpoint_args(parser: argparse.ArgumentParser, *, out_help: str) -> None:
-    """The options every checkpoint diagnostic takes: target, --iteration, --envs, --device, --seed, --out."""
+    """The options every checkpoint diagnostic takes: target, --iteration, --envs, --device, --seed, --out,
+    --set."""
     parser.add_argument("target", help="a run directory (latest checkpoint) or a checkpoints/model_<it>.pt")
     parser.add_argument("--iteration", type=int, default=None, help="that checkpoint of the run directory")
     parser.add_argument("--envs", type=int, default=64, help="environments (default 64)")
     parser.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help=out_help)
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override the run's config for this diagnostic (repeatable), e.g. terrain.pit_depth=[0.05,1.0]",
+    )
 
 
 def existing_output(out: Path | None) -> bool:

@@ -83,6 +83,7 @@ def record(
     device: str = "cpu",
     seed: int = 0,
     iteration: int | None = None,
+    overrides: Sequence[str] = (),
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """``steps`` policy steps of ``envs`` envs; returns the per-episode table and the provenance dict."""
     from deltaloco.analysis.checkpoint_runner import checkpoint_runner
@@ -90,7 +91,9 @@ def record(
 
     if steps < 1:
         raise ValueError(f"steps must be a positive number of policy steps, got {steps}")
-    with checkpoint_runner(target, envs=envs, device=device, seed=seed, iteration=iteration) as loaded:
+    with checkpoint_runner(
+        target, envs=envs, device=device, seed=seed, iteration=iteration, overrides=overrides
+    ) as loaded:
         env, runner = loaded.env, loaded.runner
         recorder = EpisodeRecorder(env.curriculum)
         env.curriculum.end_episodes = recorder
@@ -105,6 +108,7 @@ def record(
             "envs": envs,
             "steps": steps,
             "deterministic": deterministic,
+            "overrides": " ".join(overrides) or "none",
             "success_ratio": float(env.curriculum.success_ratio),
             "seed": seed,
             "device_name": device_name(device),
@@ -156,6 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             device=args.device,
             seed=args.seed,
             iteration=args.iteration,
+            overrides=args.overrides,
         )
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -135,6 +135,7 @@ def analyse(
     device: str = "cpu",
     seed: int = 0,
     iteration: int | None = None,
+    overrides: Sequence[str] = (),
     learning_rates: Sequence[float] = (),
 ) -> dict[str, Any]:
     """Roll the checkpoint's policy out for one PPO rollout (``train.runner.num_steps_per_env`` steps of
@@ -143,7 +144,9 @@ def analyse(
     from deltaloco.analysis.checkpoint_runner import checkpoint_runner
     from deltaloco.provenance import device_name, git_commit, utc_now
 
-    with checkpoint_runner(target, envs=envs, device=device, seed=seed, iteration=iteration) as loaded:
+    with checkpoint_runner(
+        target, envs=envs, device=device, seed=seed, iteration=iteration, overrides=overrides
+    ) as loaded:
         ref, cfg, env, runner = loaded.ref, loaded.cfg, loaded.env, loaded.runner
         alg = runner.alg
         obs = env.get_observations()
@@ -165,6 +168,7 @@ def analyse(
         steps=int(cfg.train.runner.num_steps_per_env),
         share_encoder=bool(OmegaConf.select(cfg, "train.runner.algorithm.share_encoder", default=True)),
         max_grad_norm=float(alg.max_grad_norm),
+        overrides=list(overrides),
         device=device,
         device_name=device_name(device),
         commit=git_commit(),
@@ -219,6 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             device=args.device,
             seed=args.seed,
             iteration=args.iteration,
+            overrides=args.overrides,
             learning_rates=args.lr,
         )
     except (FileNotFoundError, ValueError) as err:
