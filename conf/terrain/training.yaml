@@ -4,10 +4,9 @@
 # Why these values: docs/terrain.md. Units: metres, radians.
 name: standard
 resolution: 0.02     # [m] grid spacing; the fine stones (radius 0.04 m) span 4 cells in diameter
-# [m] gaps / space between stones lie this far below the local surface: 5 cm at stage 1 (a missed
-# foothold stumbles, the foot_in_gap penalty still teaches where not to step), 1 m at stage 10 (a missed
-# foothold fails). docs/terrain.md "Pits".
-pit_depth: [0.05, 1.0]
+# [m] gaps / space between stones lie this far below the local surface: a number, or a [stage 1, stage 10]
+# pair (docs/terrain.md "Pits")
+pit_depth: 1.0
 
 grid:
   stages: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]   # one row of tiles per stage

@@ -219,15 +219,16 @@ def test_stage_values_interpolate_linearly():
 
 
 @pytest.mark.parametrize("name", DISCRETE)
-def test_pits_deepen_with_stage(generators, spec, name):
+def test_pit_depth_pair_runs_over_the_stages(generators, spec, name):
     # pits lie exactly pit_depth_at(stage) below the stone / platform tops (no height variation at stage 1)
-    depths = [spec.pit_depth_at(stage) for stage in range(1, MAX_STAGE + 1)]
-    assert np.all(np.diff(depths) > 0) and depths[0] < 0.1 and depths[-1] == pytest.approx(1.0)
-    tile = make(generators, spec, name, 1)
-    h, s = body(tile, spec)
-    np.testing.assert_allclose(h[~s], -depths[0], atol=1e-6)
-    stage10 = make(generators, spec, name, MAX_STAGE)
-    h10, s10 = body(stage10, spec)
+    from dataclasses import replace
+
+    staged = replace(spec, pit_depth=[0.05, 1.0])
+    depths = [staged.pit_depth_at(stage) for stage in range(1, MAX_STAGE + 1)]
+    assert np.all(np.diff(depths) > 0) and depths[0] == pytest.approx(0.05) and depths[-1] == pytest.approx(1.0)
+    h, s = body(make(generators, staged, name, 1), staged)
+    np.testing.assert_allclose(h[~s], -0.05, atol=1e-6)
+    h10, s10 = body(make(generators, staged, name, MAX_STAGE), staged)
     assert h10[~s10].max() < -0.9
 
 
