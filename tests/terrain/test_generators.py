@@ -225,7 +225,9 @@ def test_pit_depth_pair_runs_over_the_stages(generators, spec, name):
 
     staged = replace(spec, pit_depth=[0.05, 1.0])
     depths = [staged.pit_depth_at(stage) for stage in range(1, MAX_STAGE + 1)]
-    assert np.all(np.diff(depths) > 0) and depths[0] == pytest.approx(0.05) and depths[-1] == pytest.approx(1.0)
+    assert (
+        np.all(np.diff(depths) > 0) and depths[0] == pytest.approx(0.05) and depths[-1] == pytest.approx(1.0)
+    )
     h, s = body(make(generators, staged, name, 1), staged)
     np.testing.assert_allclose(h[~s], -0.05, atol=1e-6)
     h10, s10 = body(make(generators, staged, name, MAX_STAGE), staged)
