@@ -39,3 +39,12 @@ def test_episode_table_of_a_real_run(tmp_path, capsys):
     assert "never overwritten" in capsys.readouterr().err
     assert episodes.main([str(tmp_path / "nope")]) == 2
     assert "no such run directory" in capsys.readouterr().err
+    # --set: the same policy on another env setting (here a fixed command), recorded in the header
+    fixed = tmp_path / "fixed.csv"
+    sets = ["--set", "env.commands.lin_vel_x=[0.5,0.5]", "--set", "env.commands.lin_vel_y=[0.0,0.0]"]
+    assert episodes.main([str(run), "--envs", "2", "--steps", "400", *sets, "--out", str(fixed)]) == 0
+    df = pd.read_csv(fixed, comment="#")
+    assert len(df) >= 2 and (df["v_x"] == 0.5).all() and (df["v_y"] == 0.0).all()
+    assert (
+        "# overrides: env.commands.lin_vel_x=[0.5,0.5] env.commands.lin_vel_y=[0.0,0.0]" in fixed.read_text()
+    )
