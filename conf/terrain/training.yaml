@@ -13,6 +13,7 @@ grid:
   tile_length: 6.0   # [m] along x: 1 m pad + 4 s x 1 m/s + margin
   tile_width: 4.0    # [m] along y
   pad_length: 1.0    # [m] flat spawn pad at the start of each tile
+  end_pad_length: 0.5  # [m] flat run-out at the end of each tile: the ground right behind the next tile's pad
   border: 1.5        # [m] flat ground around the grid
   columns:           # tiles per stage row for each type (0 leaves it out); order = type index order
     hills: 1

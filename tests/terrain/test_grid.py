@@ -48,11 +48,40 @@ def test_tiles_sit_where_their_metadata_says(grid, small_grid_cfg):
         tile = gens[name](10, tile_rng(0, name, 10, 0), spec=spec)
         j0, i0 = np.rint((grid.tiles.origin_xy[t] - np.array(grid.origin)) / grid.resolution).astype(int)
         ny, nx = tile.heights.shape
-        np.testing.assert_array_equal(grid.heights[i0 : i0 + ny, j0 : j0 + nx], tile.heights)
-        np.testing.assert_array_equal(grid.steppable[i0 : i0 + ny, j0 : j0 + nx], tile.steppable)
+        # the tile as generated, except its flat run-out (the last end_pad_length metres, at its end level)
+        keep = nx - int(round(cfg.grid.end_pad_length / cfg.resolution))
+        block_h, block_s = (
+            grid.heights[i0 : i0 + ny, j0 : j0 + nx],
+            grid.steppable[i0 : i0 + ny, j0 : j0 + nx],
+        )
+        np.testing.assert_array_equal(block_h[:, :keep], tile.heights[:, :keep])
+        np.testing.assert_array_equal(block_s[:, :keep], tile.steppable[:, :keep])
+        assert np.all(block_h[:, keep:] == tile.end_height) and block_s[:, keep:].all()
         lo, hi = grid.tiles.origin_xy[t], grid.tiles.origin_xy[t] + grid.tiles.size_xy[t]
         assert np.all(grid.tiles.spawn_xy[t] > lo) and np.all(grid.tiles.spawn_xy[t] < hi)
         assert grid.tiles.size_xy[t, 0] - (grid.tiles.spawn_xy[t, 0] - lo[0]) >= 4.0  # 4 s at 1 m/s fit
+
+
+def test_ground_behind_every_spawn_point_is_flat(small_grid_overrides):
+    # full-size tiles: a robot stepping back from its spawn point stands on its own pad, then on the
+    # previous tile's flat run-out -- never on that tile's pits (without the run-out, the stepping stones'
+    # pits lie 0.5 m behind the grid stones' spawn point)
+    cfg = compose([o for o in small_grid_overrides if not o.startswith("terrain.grid.tile_")]).terrain
+    grid = build_training_grid(cfg, seed=0)
+    behind = cfg.grid.pad_length / 2 + cfg.grid.end_pad_length  # flat length behind each spawn point [m]
+    assert behind >= 0.9
+    for t in range(len(grid.tiles)):
+        sx, sy = grid.tiles.spawn_xy[t]
+        j = lambda x: int(round((x - grid.origin[0]) / grid.resolution))  # noqa: E731
+        i = lambda y: int(round((y - grid.origin[1]) / grid.resolution))  # noqa: E731
+        rows = slice(i(sy - cfg.grid.tile_width / 2 + 0.02), i(sy + cfg.grid.tile_width / 2 - 0.02))
+        strip = slice(j(sx - behind + 0.02), j(sx) + 1)
+        assert np.all(grid.heights[rows, strip] == 0.0) and grid.steppable[rows, strip].all(), t
+    # without it (runs made before the option) the tiles are exactly as generated, pits up to the edge
+    raw = build_training_grid(OmegaConf.merge(cfg, {"grid": {"end_pad_length": 0.0}}), seed=0)
+    assert (raw.heights < -0.5).sum() > (grid.heights < -0.5).sum()
+    with pytest.raises(ValueError, match="end_pad_length"):
+        build_training_grid(OmegaConf.merge(cfg, {"grid": {"end_pad_length": cfg.grid.tile_length}}), seed=0)
 
 
 def test_lookup_table_matches_tile_index(grid):

@@ -2,7 +2,9 @@
 
 Stage rows run along y so that a robot drifting sideways stays on the same terrain type at a
 neighbouring stage; walking along +x it stays on its own tile for the whole 4 s episode (tiles are
-longer than 1 m/s x 4 s plus the spawn pad).
+longer than 1 m/s x 4 s plus the spawn pad). The last ``grid.end_pad_length`` metres of every tile are
+flattened at the tile's end level: that strip lies right behind the next tile's spawn pad, so a robot
+that steps back from its spawn point finds flat ground there, not the previous tile's pits.
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ def build_training_grid(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
     Args:
         cfg: the terrain config (``cfg.terrain`` of the composed config): ``resolution``, ``pit_depth``,
             ``generators`` and ``grid`` (``stages``, ``tile_length``, ``tile_width``, ``pad_length``,
-            ``border``, ``columns``: tiles per stage row for each type, 0 to leave a type out).
+            ``border``, ``columns``: tiles per stage row for each type, 0 to leave a type out;
+            ``end_pad_length``: flat run-out at the end of each tile [m], 0 when absent, as in runs made
+            before it existed).
         seed: same seed -> bit-identical arrays.
 
     Raises:
@@ -51,6 +55,13 @@ def build_training_grid(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
     if not stages or any(not 1 <= s <= MAX_STAGE for s in stages):
         raise ValueError(f"grid.stages must be a non-empty list of stages in 1..{MAX_STAGE}, got {stages}")
     spec = TileSpec.from_terrain_config(cfg)
+    end_pad = float(grid.get("end_pad_length", 0.0))
+    if not 0 <= end_pad <= spec.length - spec.pad_length - 4 * spec.resolution:
+        raise ValueError(
+            f"grid.end_pad_length must be in [0, tile_length - pad_length - 4 cells] "
+            f"= [0, {spec.length - spec.pad_length - 4 * spec.resolution:g}] m, got {end_pad}"
+        )
+    run_out = spec.coords()[0] >= spec.length - end_pad  # (nx,) columns flattened at the tile's end
     col_types = [(t, name, c) for t, name in enumerate(type_names) for c in range(columns[name])]
 
     rows, meta, segments = [], [], []
@@ -67,7 +78,10 @@ def build_training_grid(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
                 raise ValueError(
                     f"generator {name!r} returned shape {tile.heights.shape}, expected {spec.shape}"
                 )
-            row.append((tile.heights, tile.steppable))
+            heights_t, steppable_t = tile.heights.copy(), tile.steppable.copy()
+            heights_t[:, run_out] = tile.end_height
+            steppable_t[:, run_out] = True
+            row.append((heights_t, steppable_t))
             meta.append((t, stage, c, tile.spawn_xy, tile.spawn_yaw, tile.elements))
         rows.append(row)
     heights, steppable, origin = assemble(rows, resolution=spec.resolution, border=float(grid["border"]))
