@@ -24,6 +24,10 @@ def test_gradient_split_of_a_real_run(tmp_path, capsys):
     assert norms["value"]["encoder"] > 0 and norms["value"]["actor_head"] == 0
     assert norms["surrogate"]["critic_head"] == 0
     assert set(report["step_kl"]) == {f"{report['checkpoint_learning_rate']:g}", "0.001"}
+    # per group: no step (lr 0) moves nothing; a step of the encoder alone moves the policy (it feeds the actor)
+    group = report["group_step_kl"]
+    assert group["0"] == {"encoder": 0.0, "actor_head": 0.0}
+    assert group["0.001"]["encoder"] > 0 and group["0.001"]["actor_head"] > 0
     # an existing report is never overwritten; a missing run directory is a clear error
     assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 2
     assert "never overwritten" in capsys.readouterr().err

@@ -128,6 +128,47 @@ def step_kl(alg: Any, batch: Any, learning_rates: Sequence[float]) -> dict[str, 
     return out
 
 
+def group_step_kl(alg: Any, batch: Any, learning_rates: Sequence[float]) -> dict[str, dict[str, float]]:
+    """Which parameters the policy's step size lives in: ``{lr: {group: KL}}`` for ``encoder`` and
+    ``actor_head``, the KL(old || new) of one optimizer step on PPO's whole loss (as in :func:`step_kl`,
+    loaded Adam moments, rsl-rl's clipping) after which only that group keeps its new values (every other
+    parameter is put back). Undone afterwards."""
+    actor, critic = alg.actor, alg.critic
+    optimizer = getattr(alg.optimizer, "inner", alg.optimizer)
+    groups = parameter_groups(alg)
+    saved = [copy.deepcopy(m.state_dict()) for m in (actor, critic, optimizer)]
+    with torch.no_grad():
+        actor(batch.observations, stochastic_output=True)
+        old = tuple(t.clone() for t in actor.output_distribution_params)
+    out: dict[str, dict[str, float]] = {}
+    try:
+        for lr in learning_rates:
+            row: dict[str, float] = {}
+            for name in ("encoder", "actor_head"):
+                for module, state in zip((actor, critic, optimizer), saved):
+                    module.load_state_dict(state)
+                for group in optimizer.param_groups:
+                    group["lr"] = float(lr)
+                keep = {id(p) for p in groups[name]}
+                others = [p for p in (*actor.parameters(), *critic.parameters()) if id(p) not in keep]
+                before = [p.detach().clone() for p in others]
+                optimizer.zero_grad(set_to_none=True)
+                sum(loss_terms(alg, batch).values()).backward()
+                torch.nn.utils.clip_grad_norm_(actor.parameters(), alg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(critic.parameters(), alg.max_grad_norm)
+                optimizer.step()
+                with torch.no_grad():
+                    for p, b in zip(others, before):
+                        p.copy_(b)
+                    actor(batch.observations, stochastic_output=True)
+                    row[name] = float(actor.get_kl_divergence(old, actor.output_distribution_params).mean())
+            out[f"{float(lr):g}"] = row
+    finally:
+        for module, state in zip((actor, critic, optimizer), saved):
+            module.load_state_dict(state)
+    return out
+
+
 def analyse(
     target: str | Path,
     *,
@@ -159,6 +200,7 @@ def analyse(
         report = gradient_split(alg, batch)
         rates = [float(alg.learning_rate), *(float(x) for x in learning_rates)]
         report["step_kl"] = step_kl(alg, batch, rates)
+        report["group_step_kl"] = group_step_kl(alg, batch, [0.0, *rates])
         report["checkpoint_learning_rate"] = float(alg.learning_rate)
         report["desired_kl"] = alg.desired_kl
     report.update(
@@ -200,6 +242,10 @@ def render(report: dict[str, Any]) -> str:
     lines.append(f"{'lr':<16}" + "".join(f"{t:>14}" for t in (*TERMS, "all")))
     for lr, row in report["step_kl"].items():
         lines.append(f"{lr:<16}" + "".join(f"{row[t]:>14.4g}" for t in (*TERMS, "all")))
+    lines.append("KL(old || new) of one optimizer step on the whole loss, only this group's parameters kept:")
+    lines.append(f"{'lr':<16}" + "".join(f"{g:>14}" for g in ("encoder", "actor_head")))
+    for lr, row in report.get("group_step_kl", {}).items():
+        lines.append(f"{lr:<16}" + "".join(f"{row[g]:>14.4g}" for g in ("encoder", "actor_head")))
     return "\n".join(lines)
 
 
