@@ -23,7 +23,7 @@ import copy
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +88,55 @@ def gradient_split(alg: Any, batch: Any) -> dict[str, Any]:
     return {"norms": norms, "losses": {k: float(v.detach()) for k, v in terms.items()}}
 
 
+def _optimizer(alg: Any) -> Any:
+    return getattr(alg.optimizer, "inner", alg.optimizer)  # SmoothPPO wraps rsl-rl's optimizer
+
+
+def _adam_step(alg: Any, loss: torch.Tensor) -> None:
+    """One optimizer step on ``loss`` with rsl-rl's clipping (actor and critic groups to ``max_grad_norm``)."""
+    optimizer = _optimizer(alg)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(alg.actor.parameters(), alg.max_grad_norm)
+    torch.nn.utils.clip_grad_norm_(alg.critic.parameters(), alg.max_grad_norm)
+    optimizer.step()
+
+
+def _kl_after_step(
+    alg: Any,
+    batch: Any,
+    learning_rates: Sequence[float],
+    cases: Sequence[str],
+    take_step: Callable[[str], None],
+) -> dict[str, dict[str, float]]:
+    """``{lr: {case: mean KL(old || new)}}``: for every learning rate and case, the loaded state (models and
+    optimizer, Adam moments included) is restored, ``take_step(case)`` runs, and the action distribution on
+    the batch is compared with the loaded policy's. The loaded state is restored at the end."""
+    actor, critic, optimizer = alg.actor, alg.critic, _optimizer(alg)
+    saved = [copy.deepcopy(m.state_dict()) for m in (actor, critic, optimizer)]
+    with torch.no_grad():
+        actor(batch.observations, stochastic_output=True)
+        old = tuple(t.clone() for t in actor.output_distribution_params)
+    out: dict[str, dict[str, float]] = {}
+    try:
+        for lr in learning_rates:
+            row: dict[str, float] = {}
+            for case in cases:
+                for module, state in zip((actor, critic, optimizer), saved):
+                    module.load_state_dict(state)
+                for group in optimizer.param_groups:
+                    group["lr"] = float(lr)
+                take_step(case)
+                with torch.no_grad():
+                    actor(batch.observations, stochastic_output=True)
+                    row[case] = float(actor.get_kl_divergence(old, actor.output_distribution_params).mean())
+            out[f"{float(lr):g}"] = row
+    finally:
+        for module, state in zip((actor, critic, optimizer), saved):
+            module.load_state_dict(state)
+    return out
+
+
 def step_kl(alg: Any, batch: Any, learning_rates: Sequence[float]) -> dict[str, dict[str, float]]:
     """How far one optimizer step on each loss term alone (and on their sum, ``all``) moves the policy:
     ``{lr: {term: mean KL(old || new) of the action distribution on the batch}}``.
@@ -95,78 +144,30 @@ def step_kl(alg: Any, batch: Any, learning_rates: Sequence[float]) -> dict[str, 
     Each step starts from the loaded state (models and optimizer, Adam moments included), clips like
     rsl-rl (actor group and critic group to ``max_grad_norm``) and is undone afterwards. rsl-rl's adaptive
     schedule lowers the learning rate when a mini-batch's KL exceeds ``2 * desired_kl``."""
-    actor, critic = alg.actor, alg.critic
-    optimizer = getattr(alg.optimizer, "inner", alg.optimizer)  # SmoothPPO wraps rsl-rl's optimizer
-    saved = [copy.deepcopy(m.state_dict()) for m in (actor, critic, optimizer)]
-    with torch.no_grad():
-        actor(batch.observations, stochastic_output=True)
-        old = tuple(t.clone() for t in actor.output_distribution_params)
-    out: dict[str, dict[str, float]] = {}
-    try:
-        for lr in learning_rates:
-            row: dict[str, float] = {}
-            for name in (*TERMS, "all"):
-                for module, state in zip((actor, critic, optimizer), saved):
-                    module.load_state_dict(state)
-                for group in optimizer.param_groups:
-                    group["lr"] = float(lr)
-                terms = loss_terms(alg, batch)
-                loss = sum(terms.values()) if name == "all" else terms[name]
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(actor.parameters(), alg.max_grad_norm)
-                torch.nn.utils.clip_grad_norm_(critic.parameters(), alg.max_grad_norm)
-                optimizer.step()
-                with torch.no_grad():
-                    actor(batch.observations, stochastic_output=True)
-                    kl = actor.get_kl_divergence(old, actor.output_distribution_params).mean()
-                row[name] = float(kl)
-            out[f"{float(lr):g}"] = row
-    finally:
-        for module, state in zip((actor, critic, optimizer), saved):
-            module.load_state_dict(state)
-    return out
+
+    def take_step(name: str) -> None:
+        terms = loss_terms(alg, batch)
+        _adam_step(alg, sum(terms.values()) if name == "all" else terms[name])
+
+    return _kl_after_step(alg, batch, learning_rates, (*TERMS, "all"), take_step)
 
 
 def group_step_kl(alg: Any, batch: Any, learning_rates: Sequence[float]) -> dict[str, dict[str, float]]:
     """Which parameters the policy's step size lives in: ``{lr: {group: KL}}`` for ``encoder`` and
-    ``actor_head``, the KL(old || new) of one optimizer step on PPO's whole loss (as in :func:`step_kl`,
-    loaded Adam moments, rsl-rl's clipping) after which only that group keeps its new values (every other
-    parameter is put back). Undone afterwards."""
-    actor, critic = alg.actor, alg.critic
-    optimizer = getattr(alg.optimizer, "inner", alg.optimizer)
+    ``actor_head``, the KL(old || new) of one optimizer step on PPO's whole loss (as in :func:`step_kl`)
+    after which only that group keeps its new values (every other parameter is put back)."""
     groups = parameter_groups(alg)
-    saved = [copy.deepcopy(m.state_dict()) for m in (actor, critic, optimizer)]
-    with torch.no_grad():
-        actor(batch.observations, stochastic_output=True)
-        old = tuple(t.clone() for t in actor.output_distribution_params)
-    out: dict[str, dict[str, float]] = {}
-    try:
-        for lr in learning_rates:
-            row: dict[str, float] = {}
-            for name in ("encoder", "actor_head"):
-                for module, state in zip((actor, critic, optimizer), saved):
-                    module.load_state_dict(state)
-                for group in optimizer.param_groups:
-                    group["lr"] = float(lr)
-                keep = {id(p) for p in groups[name]}
-                others = [p for p in (*actor.parameters(), *critic.parameters()) if id(p) not in keep]
-                before = [p.detach().clone() for p in others]
-                optimizer.zero_grad(set_to_none=True)
-                sum(loss_terms(alg, batch).values()).backward()
-                torch.nn.utils.clip_grad_norm_(actor.parameters(), alg.max_grad_norm)
-                torch.nn.utils.clip_grad_norm_(critic.parameters(), alg.max_grad_norm)
-                optimizer.step()
-                with torch.no_grad():
-                    for p, b in zip(others, before):
-                        p.copy_(b)
-                    actor(batch.observations, stochastic_output=True)
-                    row[name] = float(actor.get_kl_divergence(old, actor.output_distribution_params).mean())
-            out[f"{float(lr):g}"] = row
-    finally:
-        for module, state in zip((actor, critic, optimizer), saved):
-            module.load_state_dict(state)
-    return out
+
+    def take_step(name: str) -> None:
+        keep = {id(p) for p in groups[name]}
+        others = [p for p in (*alg.actor.parameters(), *alg.critic.parameters()) if id(p) not in keep]
+        before = [p.detach().clone() for p in others]
+        _adam_step(alg, sum(loss_terms(alg, batch).values()))
+        with torch.no_grad():
+            for p, b in zip(others, before):
+                p.copy_(b)
+
+    return _kl_after_step(alg, batch, learning_rates, ("encoder", "actor_head"), take_step)
 
 
 def analyse(
