@@ -22,7 +22,7 @@ from deltaloco.terrain.terrain_map import (
     build_lookup,
     nearest_height,
 )
-from deltaloco.terrain.tile import TileSpec, at_stage, pit_depth_value
+from deltaloco.terrain.tile import TileSpec, at_stage
 
 _SEGMENT_KEYS = {"type", "stage", "length", "params"}
 
@@ -75,7 +75,7 @@ def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
                 width=width,
                 resolution=res,
                 pad_length=float(cc["segment_pad"]),
-                pit_depth=pit_depth_value(cfg["pit_depth"]),
+                pit_depth=cfg["pit_depth"],  # validated and normalised by __post_init__
             )
             tile = gen(stage, tile_rng(seed, f"{course}/{name}", s_i), spec=spec)
             parts.append(tile.heights + np.float32(level))

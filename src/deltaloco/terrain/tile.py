@@ -56,7 +56,7 @@ class TileSpec:
             width=float(grid["tile_width"]),
             resolution=float(cfg["resolution"]),
             pad_length=float(grid["pad_length"]),
-            pit_depth=pit_depth_value(cfg["pit_depth"]),
+            pit_depth=cfg["pit_depth"],  # validated and normalised by __post_init__
         )
 
     def __post_init__(self) -> None:
