@@ -154,3 +154,36 @@ def test_paper_envs_preset_sets_the_papers_parallelism_and_stays_overridable():
     assert cfg.env.num_envs == 200 and cfg.train.runner.num_steps_per_env == 400
     assert compose(["train=paper_envs", "env.num_envs=8"]).env.num_envs == 8
     assert compose([]).env.num_envs is None  # default: per device (num_envs_cuda / num_envs_cpu)
+
+
+@needs_env
+@pytest.mark.slow
+def test_ctrl_c_checkpoints_the_iteration_and_the_run_resumes(tmp_path, monkeypatch):
+    import os
+    import signal
+
+    from deltaloco.rl.runner import RunLogger
+
+    original = RunLogger.log
+
+    def log(self, it, *args, **kwargs):
+        if it == 1:  # Ctrl-C arrives while iteration 1 is being logged
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(self, it, *args, **kwargs)
+
+    monkeypatch.setattr(RunLogger, "log", log)
+    with pytest.raises(SystemExit) as stopped:
+        train(_smoke(tmp_path, "encoder=mlp", "train.max_iterations=4", "train.runner.save_interval=100"))
+    assert stopped.value.code == 130
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    (run_dir,) = tmp_path.iterdir()
+    status = json.loads((run_dir / "status.json").read_text())
+    assert status["state"] == "stopped" and "SIGINT" in status["reason"]
+    # iteration 1 finished, was checkpointed and logged as such; nothing after it ran
+    assert sorted(p.name for p in (run_dir / "checkpoints").glob("*.pt")) == ["model_0.pt", "model_1.pt"]
+    df = _check_metrics(run_dir, 2)
+    assert df["checkpointed"].tolist() == [True, True]
+    monkeypatch.setattr(RunLogger, "log", original)
+    assert train(compose([f"resume={run_dir}"])) == run_dir
+    _check_metrics(run_dir, 4)
+    assert json.loads((run_dir / "status.json").read_text())["state"] == "finished"

@@ -38,7 +38,13 @@ from deltaloco.config import conf_dir, resolve_device
 from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.provenance import device_name, git_commit
 from deltaloco.rl.logging import MetricsTable, read_status, record_segment, write_status
-from deltaloco.rl.runner import DeltaRunner, WallBudgetReached, latest_checkpoint
+from deltaloco.rl.runner import (
+    DeltaRunner,
+    StopRequested,
+    TrainingStopped,
+    latest_checkpoint,
+    stop_on_signals,
+)
 
 IF_EXISTS = ("new", "skip_or_resume")
 """Valid ``train.if_exists`` values."""
@@ -447,15 +453,23 @@ def _learn(
             own = getattr(runner.env, "randomize_episode_phase", None)
             if randomize and own is not None:
                 own()
-            runner.learn(remaining, init_at_random_ep_len=randomize and own is None)
-        except WallBudgetReached as stop:
+            with stop_on_signals(runner):
+                runner.learn(remaining, init_at_random_ep_len=randomize and own is None)
+        except TrainingStopped as stop:
             if runner.logger.writer is not None:
                 runner.logger.stop_logging_writer()
             if dist.is_main:
                 status.update(state="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S"), reason=str(stop))
                 write_status(run_dir / "status.json", status)
                 print(f"[deltaloco.train] {stop}; continue with: resume={run_dir}", flush=True)
+            if isinstance(stop, StopRequested):
+                raise SystemExit(130) from None  # an interrupted sweep must not go on to its next job
             return run_dir
+        except KeyboardInterrupt:
+            if dist.is_main:  # aborted mid-iteration: only the last checkpoint is kept
+                status.update(state="interrupted", stopped=time.strftime("%Y-%m-%dT%H:%M:%S"))
+                write_status(run_dir / "status.json", status)
+            raise
     if dist.is_main:
         status.update(state="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
         write_status(run_dir / "status.json", status)

@@ -7,15 +7,19 @@
 - ``save``/``load`` put checkpoints in ``<run>/checkpoints/model_<it>.pt`` with the curriculum state.
 
 Multi-GPU (torchrun, rsl-rl's own support): every rank runs the same loop on its own GPU; only rank 0
-writes the run directory (metrics, status, checkpoints) and evaluates, and rank 0's clock decides the
-wall-clock stop so that all ranks leave after the same iteration.
+writes the run directory (metrics, status, checkpoints) and evaluates, and rank 0's clock (and rank 0's
+stop request) decides an early stop so that all ranks leave after the same iteration.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import sys
+import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +32,29 @@ from deltaloco.models.terrain_model import compile_encoders
 from deltaloco.rl.logging import MetricsTable, Progress, progress_line, write_status
 
 
-class WallBudgetReached(Exception):  # noqa: N818 - a control-flow signal, not an error
-    """Raised after the checkpoint of the last iteration that fit into ``train.max_wall_s``."""
+class TrainingStopped(Exception):  # noqa: N818 - a control-flow signal, not an error
+    """Raised after the checkpoint of the iteration at which training stopped early; the run stays
+    resumable with ``resume=<run dir>``."""
+
+    def __init__(self, iteration: int, reason: str) -> None:
+        super().__init__(f"{reason} after iteration {iteration}")
+        self.iteration = iteration
+        self.reason = reason
+
+
+class WallBudgetReached(TrainingStopped):
+    """The last iteration that fit into ``train.max_wall_s`` is checkpointed."""
 
     def __init__(self, iteration: int) -> None:
-        super().__init__(f"wall-clock budget reached after iteration {iteration}")
-        self.iteration = iteration
+        super().__init__(iteration, "wall-clock budget reached")
+
+
+class StopRequested(TrainingStopped):
+    """A stop was requested (:meth:`DeltaRunner.request_stop`, e.g. Ctrl-C); the iteration that was
+    running when it came is finished and checkpointed."""
+
+    def __init__(self, iteration: int, why: str) -> None:
+        super().__init__(iteration, f"stop requested ({why})")
 
 
 Evaluator = Callable[..., Mapping[str, float]]
@@ -81,14 +102,14 @@ class RunLogger(Logger):
         **_: Any,
     ) -> None:
         runner = self.runner
-        out_of_time = it < total_it - 1 and runner.past_deadline()
+        stop = runner.stop_reason() if it < total_it - 1 else None
         if not runner.is_main:
             # Ranks > 0 keep no records; their statistics only feed the shared gradient.
             self.ep_extras.clear()
             self._reward_sum.zero_()
             self._reward_steps = 0
-            if out_of_time:
-                raise WallBudgetReached(it)
+            if stop is not None:
+                raise runner.stop_exception(it, stop)
             return
         if self.progress is None or self.progress.total != total_it:
             self.progress = Progress(total_it)
@@ -117,7 +138,7 @@ class RunLogger(Logger):
         if curriculum is not None:
             row.update({k: float(v) for k, v in curriculum.metrics().items()})
         evaluated = runner.evaluator is not None and (it + 1) % runner.eval_interval == 0
-        checkpointed = it % self.cfg["save_interval"] == 0 or it == total_it - 1 or out_of_time
+        checkpointed = it % self.cfg["save_interval"] == 0 or it == total_it - 1 or stop is not None
         row["evaluated"] = evaluated
         row["checkpointed"] = checkpointed
         if evaluated:
@@ -148,9 +169,9 @@ class RunLogger(Logger):
         self.ep_extras.clear()
         self._reward_sum.zero_()
         self._reward_steps = 0
-        if out_of_time:
+        if stop is not None:
             runner.save(str(runner.checkpoint_dir / f"model_{it}.pt"))
-            raise WallBudgetReached(it)
+            raise runner.stop_exception(it, stop)
 
 
 class DeltaRunner(OnPolicyRunner):
@@ -167,6 +188,8 @@ class DeltaRunner(OnPolicyRunner):
         print_every: progress line every this many iterations.
         max_wall_s: optional wall-clock budget [s]; when an iteration ends past it, the runner checkpoints
             and raises :class:`WallBudgetReached` (the run stays resumable with ``resume=<run dir>``).
+            :meth:`request_stop` (Ctrl-C in ``deltaloco.train``) does the same after the current iteration
+            and raises :class:`StopRequested`.
         compile_mode: ``torch.compile`` mode for the terrain encoder(s) (``train.compile``; None: eager).
             Checkpoints are the same either way.
     """
@@ -206,6 +229,9 @@ class DeltaRunner(OnPolicyRunner):
         self.print_every = int(print_every)
         # Stop (checkpointed, resumable) after the first iteration that ends past this many seconds.
         self.deadline = None if max_wall_s is None else time.monotonic() + float(max_wall_s)
+        self.stop_request: str | None = (
+            None  # set by request_stop (a signal handler), read after each iteration
+        )
         self.logger = RunLogger(
             runner=self,
             metrics=metrics,
@@ -225,16 +251,28 @@ class DeltaRunner(OnPolicyRunner):
         """Rank 0 (or the only process): the one that writes the run directory."""
         return self.gpu_global_rank == 0
 
-    def past_deadline(self) -> bool:
-        """Whether the ``max_wall_s`` budget is spent; under torchrun rank 0's answer, for all ranks."""
-        if self.deadline is None:
-            return False
-        late = time.monotonic() >= self.deadline
+    def request_stop(self, why: str) -> None:
+        """Ask the run to stop after the iteration in progress (checkpointed, resumable). Safe to call from
+        a signal handler: it only sets a flag that the logger reads at the end of the iteration."""
+        self.stop_request = why
+
+    def stop_reason(self) -> str | None:
+        """``"request"`` (a :meth:`request_stop` came), ``"budget"`` (``max_wall_s`` is spent) or None; under
+        torchrun rank 0's answer, for all ranks."""
+        code = 2.0 if self.stop_request is not None else 0.0
+        if code == 0.0 and self.deadline is not None and time.monotonic() >= self.deadline:
+            code = 1.0
         if self.is_distributed:
-            flag = torch.tensor([float(late)], device=self.device)
+            flag = torch.tensor([code], device=self.device)
             torch.distributed.broadcast(flag, src=0)
-            late = bool(flag.item())
-        return late
+            code = float(flag.item())
+        return {0.0: None, 1.0: "budget", 2.0: "request"}[code]
+
+    def stop_exception(self, iteration: int, reason: str) -> TrainingStopped:
+        """The exception that ends ``learn`` after ``iteration`` for a :meth:`stop_reason` value."""
+        if reason == "request":
+            return StopRequested(iteration, self.stop_request or "requested on rank 0")
+        return WallBudgetReached(iteration)
 
     def evaluate(self, iteration: int) -> Mapping[str, float]:
         """Run the evaluator on the deterministic actor; training mode is restored afterwards."""
@@ -269,6 +307,45 @@ class DeltaRunner(OnPolicyRunner):
         if curriculum is not None and infos and "curriculum" in infos:
             curriculum.load_state_dict(infos["curriculum"])
         return infos
+
+
+@contextlib.contextmanager
+def stop_on_signals(runner: DeltaRunner, signals: tuple[str, ...] = ("SIGINT", "SIGTERM")) -> Iterator[None]:
+    """While active, the first of ``signals`` asks ``runner`` to stop after the iteration in progress
+    (:meth:`DeltaRunner.request_stop`: checkpointed, resumable); a second one aborts at once as the
+    default handler would (KeyboardInterrupt for SIGINT). Off the main thread (where Python allows no
+    handlers) it does nothing. The previous handlers come back on exit."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {name: signal.getsignal(getattr(signal, name)) for name in signals}
+
+    def restore() -> None:
+        for name, handler in previous.items():
+            signal.signal(getattr(signal, name), handler)
+
+    def handler(signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        if runner.stop_request is not None:  # the second one: stop now
+            restore()
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            signal.raise_signal(signum)
+            return
+        runner.request_stop(name)
+        print(
+            f"\n[deltaloco.train] {name}: stopping after this iteration (checkpointed, resumable); "
+            "send it again to abort now",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    for name in signals:
+        signal.signal(getattr(signal, name), handler)
+    try:
+        yield
+    finally:
+        restore()
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[Path, int]:
