@@ -65,7 +65,9 @@ train:
       obs_normalization: true
       distribution_cfg:
         class_name: rsl_rl.modules:GaussianDistribution
-        init_std: 1.0
+        # 3.0: joint-target exploration of 0.3 rad at the paper's action scale 0.1 (1.0 explores 0.1 rad,
+        # and its policies learned to dive, not to walk: docs/training.md "Exploration"). Our choice.
+        init_std: 3.0
         std_type: scalar
       encoder_cfg: ${encoder}
       map_rows: ${map.rows}
