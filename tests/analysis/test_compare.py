@@ -1,0 +1,78 @@
+import math
+
+import pandas as pd
+import pytest
+
+from deltaloco.analysis import compare
+
+
+def _metrics(tmp_path, name, rows):
+    d = tmp_path / name
+    d.mkdir()
+    pd.DataFrame(rows).to_csv(d / "metrics.csv", index=False)
+    return d
+
+
+def _rows(n, stage):
+    return [
+        {
+            "iteration": i,
+            "env_steps": 100 * (i + 1),
+            "curriculum/mean_stage": stage(i),
+            "curriculum/success_ema/hills": 0.1 * i,
+            "curriculum/success_ema/gaps": 0.0,
+            "curriculum/travel_ratio/hills": 0.5,
+            "curriculum/travel_ratio/gaps": float("nan"),  # no gap episode ended that iteration
+            "episode_length": 10.0 * i,
+            "Termination/base_or_thigh_contact": 0.01,
+        }
+        for i in range(n)
+    ]
+
+
+def test_curves_average_over_terrains_and_windows_are_hand_checked(tmp_path):
+    a = _metrics(tmp_path, "a", _rows(4, lambda i: 1.0 + i))
+    c = compare.load(a)
+    assert c["mean_stage"].tolist() == [1.0, 2.0, 3.0, 4.0]
+    assert c["success_ema"].tolist() == pytest.approx([0.0, 0.05, 0.1, 0.15])
+    assert c["travel_ratio"].tolist() == [0.5] * 4  # the NaN terrain is skipped, not averaged in as 0
+    table = compare.window_table({"a": c}, window=2)
+    assert table["first_iteration"].tolist() == [0, 2]
+    assert table["mean_stage"].tolist() == [1.5, 3.5]
+    assert table["episode_length"].tolist() == [5.0, 25.0]
+
+
+def test_a_curve_a_run_did_not_log_is_missing_not_zero(tmp_path):
+    rows = [{"iteration": i, "env_steps": i, "curriculum/stage/hills": 2.0} for i in range(3)]
+    c = compare.load(_metrics(tmp_path, "old", rows))
+    assert c["mean_stage"].tolist() == [2.0] * 3  # from the per-terrain stages
+    assert c["contact_failures"].map(math.isnan).all()
+    md = compare.to_markdown(compare.window_table({"old": c}, window=10))
+    assert "| old | 0 | 2.000 |" in md and "—" in md
+
+
+def test_cli_writes_png_and_tables_and_refuses_bad_input(tmp_path, capsys):
+    a = _metrics(tmp_path, "a", _rows(6, lambda i: 1.0))
+    b = _metrics(tmp_path, "b", _rows(6, lambda i: 1.0 + 0.1 * i))
+    out = tmp_path / "cmp" / "arms.png"
+    assert (
+        compare.main(
+            [str(a), str(b), "--label", "std1", "--label", "std3", "--out", str(out), "--window", "3"]
+        )
+        == 0
+    )
+    assert out.stat().st_size > 0
+    table = pd.read_csv(out.with_suffix(".csv"))
+    assert table[["run", "first_iteration"]].values.tolist() == [
+        ["std1", 0],
+        ["std1", 3],
+        ["std3", 0],
+        ["std3", 3],
+    ]
+    assert table["mean_stage"].tolist() == pytest.approx([1.0, 1.0, 1.1, 1.4])
+    with pytest.raises(FileNotFoundError, match="no metrics.csv"):
+        compare.main([str(tmp_path / "missing"), "--out", str(out)])
+    with pytest.raises(SystemExit):
+        compare.main([str(a), str(b), "--label", "x", "--out", str(out)])
+    with pytest.raises(ValueError, match="valid"):
+        compare.plot({"a": compare.load(a)}, out, x="wall_time")
