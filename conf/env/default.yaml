@@ -18,6 +18,10 @@ solver:
   nconmax: null
   njmax: null
   warn_linesearch: false   # true: mujoco_warp prints when a world's line search hits ls_iterations
+  # [m] the terrain is simulated as heightfield blocks of this side (null: one heightfield, as runs made
+  # before this option): far from one big heightfield's centre mujoco_warp's contacts blow up
+  # (docs/environment.md "Terrain blocks")
+  terrain_block: 6.0
 # "off", "physics" (each substep replayed as a warp graph: a CUDA graph on cuda, 3.4x faster than "off" at
 # 4096 envs on an H100; warp's launch list on the CPU, bit-identical and ~2x faster there) or "step"
 # (cuda only: the whole step in one CUDA graph; not yet captured on a GPU). Belongs to the invocation:

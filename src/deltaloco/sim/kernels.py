@@ -214,10 +214,11 @@ def set_geom_friction_kernel(
     geom_to_shape: wp.array2d[wp.int32],
     shape_slot: wp.array[wp.int32],
     num_foot_slots: int,
-    terrain_shape: int,
+    terrain_shapes: int,
     geom_friction: wp.array2d[wp.vec3],
 ):
-    """Set the sliding friction of each masked env's foot geoms and its copy of the terrain to mu[env]."""
+    """Set the sliding friction of each masked env's foot geoms and its copies of the terrain (shapes
+    ``0 .. terrain_shapes-1``) to mu[env]."""
     world, g = wp.tid()
     if not mask[world]:
         return
@@ -225,7 +226,7 @@ def set_geom_friction_kernel(
     if s < 0:
         return
     k = shape_slot[s]
-    if s == terrain_shape or (k >= 0 and k < num_foot_slots):
+    if s < terrain_shapes or (k >= 0 and k < num_foot_slots):
         f = geom_friction[world, g]
         geom_friction[world, g] = wp.vec3(mu[world], f[1], f[2])
 

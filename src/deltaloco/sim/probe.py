@@ -26,10 +26,12 @@ def settle_spheres(
     contact_gap: float = 0.01,
     friction: float = 1.0,
     device: str = "cpu",
+    terrain_block: float | None = None,
 ) -> np.ndarray:
     """Drop one sphere per row of ``xy`` (M, 2) [m] from ``drop_height`` [m] above the local terrain.
 
-    Every sphere is its own world (no sphere-sphere contact). Returns the (M, 3) sphere centres [m]
+    Every sphere is its own world (no sphere-sphere contact); ``terrain_block`` splits the terrain as the
+    simulator does (``scene.terrain_builder``). Returns the (M, 3) sphere centres [m]
     after ``duration`` [s] of MuJoCo stepping with gravity.
     """
     heights = np.ascontiguousarray(heights, dtype=np.float32)
@@ -37,7 +39,7 @@ def settle_spheres(
     if not radius > 0.0:
         raise ValueError(f"radius must be > 0 [m], got {radius}")
     z0 = terrain_height_at(heights, resolution, origin, xy) + radius + drop_height
-    builder, _ = terrain_builder(heights, resolution, origin, contact_gap, friction)
+    builder, _ = terrain_builder(heights, resolution, origin, contact_gap, friction, terrain_block)
     ball = newton.ModelBuilder()
     body = ball.add_body(xform=wp.transform_identity())
     ball.add_shape_sphere(

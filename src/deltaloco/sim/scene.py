@@ -1,4 +1,4 @@
-"""Build ONE newton model: a static heightfield terrain shared by ``N`` replicated robots.
+"""Build ONE newton model: a static heightfield terrain (in blocks) shared by ``N`` replicated robots.
 
 Every robot lives in its own newton world (robots never collide with each other); the terrain is a
 global shape (world ``-1``) that every world collides with. The index tables the simulator kernels
@@ -32,7 +32,7 @@ class SceneIndex:
         shape_slot: (shape_count,) int32: ``env*4 + foot`` for foot shapes, ``N*4 + env*B + b`` for the
             other shapes of undesired-contact bodies, ``-1`` for everything else.
         foot_shape: (N, 4) int32 shape index of each foot geom.
-        terrain_shape: shape index of the heightfield.
+        terrain_shapes: K, the number of terrain heightfield shapes (shapes ``0 .. K-1``).
         undesired_names: the ``B`` body names.
     """
 
@@ -46,7 +46,7 @@ class SceneIndex:
     undesired_body: np.ndarray
     shape_slot: np.ndarray
     foot_shape: np.ndarray
-    terrain_shape: int
+    terrain_shapes: int
     undesired_names: tuple[str, ...]
 
 
@@ -77,26 +77,71 @@ def terrain_height_at(heights: np.ndarray, resolution: float, origin: tuple[floa
     return (h00 * (1 - fx) + h01 * fx) * (1 - fy) + (h10 * (1 - fx) + h11 * fx) * fy
 
 
+def terrain_blocks(
+    shape: tuple[int, int], resolution: float, block: float | None
+) -> list[tuple[int, int, int, int]]:
+    """Split a ``(ny, nx)`` height grid into heightfield blocks of at most ``block`` [m] a side.
+
+    Returns ``(r0, r1, c0, c1)`` inclusive sample ranges, row-major from ``heights[0, 0]``; neighbouring
+    blocks share their boundary row/column of samples, so together they are the same surface as the whole
+    grid. ``block=None``: one block, the whole grid.
+    """
+    ny, nx = shape
+    if block is None:
+        return [(0, ny - 1, 0, nx - 1)]
+    if not block >= 2.0 * resolution:
+        raise ValueError(f"terrain_block must be null or >= 2 cells ({2.0 * resolution} m), got {block}")
+    cells = max(1, int(block / resolution + 1e-9))
+    rows = [(r, min(r + cells, ny - 1)) for r in range(0, ny - 1, cells)]
+    cols = [(c, min(c + cells, nx - 1)) for c in range(0, nx - 1, cells)]
+    return [(r0, r1, c0, c1) for r0, r1 in rows for c0, c1 in cols]
+
+
 def terrain_builder(
-    heights: np.ndarray, resolution: float, origin: tuple[float, float], contact_gap: float, friction: float
+    heights: np.ndarray,
+    resolution: float,
+    origin: tuple[float, float],
+    contact_gap: float,
+    friction: float,
+    block: float | None = None,
 ) -> tuple[newton.ModelBuilder, int]:
-    """A builder holding only the static heightfield (global shape) placed so that ``heights[0, 0]``
-    is at ``origin``; returns it and the heightfield's shape index."""
-    ny, nx = heights.shape
-    hx, hy = 0.5 * (nx - 1) * resolution, 0.5 * (ny - 1) * resolution
+    """A builder holding only the static terrain (global shapes) placed so that ``heights[0, 0]`` is at
+    ``origin``: one heightfield per :func:`terrain_blocks` block, shapes ``0 .. K-1``; returns the builder
+    and ``K``.
+
+    Why blocks: mujoco_warp computes a geom-heightfield contact in the heightfield's frame, whose origin
+    is the heightfield's centre, in float32. On one 51 m x 43 m training grid, robots 5 m or more from
+    that centre hit solver blow-ups under exploratory actions that robots near the centre never hit
+    (docs/environment.md "Terrain blocks"); 6 m blocks keep every robot within a few metres of its
+    block's centre.
+    """
     builder = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
     builder.rigid_gap = contact_gap
     cfg = newton.ModelBuilder.ShapeConfig(mu=friction, gap=contact_gap)
-    # explicit bounds: newton normalises the data to [0, 1] and rescales with them
-    field = newton.Heightfield(
-        data=heights, nrow=ny, ncol=nx, hx=hx, hy=hy, min_z=float(heights.min()), max_z=float(heights.max())
-    )
-    centre = wp.vec3(origin[0] + hx, origin[1] + hy, 0.0)
-    shape = builder.add_shape_heightfield(
-        heightfield=field, xform=wp.transform(centre, wp.quat_identity()), cfg=cfg
-    )
-    return builder, shape
+    blocks = terrain_blocks(heights.shape, resolution, block)
+    for k, (r0, r1, c0, c1) in enumerate(blocks):
+        part = np.ascontiguousarray(heights[r0 : r1 + 1, c0 : c1 + 1])
+        hx, hy = 0.5 * (c1 - c0) * resolution, 0.5 * (r1 - r0) * resolution
+        lo, hi = float(part.min()), float(part.max())
+        # explicit bounds: newton normalises the data to [0, 1] and rescales with them (a flat block
+        # gets a 1 mm range, every sample at its bottom)
+        field = newton.Heightfield(
+            data=part,
+            nrow=part.shape[0],
+            ncol=part.shape[1],
+            hx=hx,
+            hy=hy,
+            min_z=lo,
+            max_z=max(hi, lo + 1e-3),
+        )
+        centre = wp.vec3(origin[0] + c0 * resolution + hx, origin[1] + r0 * resolution + hy, 0.0)
+        shape = builder.add_shape_heightfield(
+            heightfield=field, xform=wp.transform(centre, wp.quat_identity()), cfg=cfg
+        )
+        if shape != k:
+            raise RuntimeError(f"terrain shape {k} got index {shape}: the terrain must be shapes 0..K-1")
+    return builder, len(blocks)
 
 
 def _robot_builder(robot: RobotSpec, contact_gap: float) -> tuple[newton.ModelBuilder, dict]:
@@ -169,6 +214,7 @@ def build_scene(
     contact_gap: float,
     terrain_friction: float,
     spawn_clearance: float = 0.005,
+    terrain_block: float | None = None,
 ) -> tuple[newton.Model, SceneIndex]:
     """Finalize the newton model and its index tables.
 
@@ -179,6 +225,7 @@ def build_scene(
         contact_gap: contact detection gap of every shape [m].
         terrain_friction: sliding friction of the heightfield.
         spawn_clearance: extra height above the terrain at the spawn point [m].
+        terrain_block: side of the terrain's heightfield blocks [m] (:func:`terrain_builder`); None: one.
     """
     heights = np.ascontiguousarray(heights, dtype=np.float32)
     if heights.ndim != 2 or min(heights.shape) < 2 or not np.all(np.isfinite(heights)):
@@ -205,7 +252,9 @@ def build_scene(
 
     rb, loc = _robot_builder(robot, contact_gap)
 
-    builder, terrain_shape = terrain_builder(heights, resolution, origin, contact_gap, terrain_friction)
+    builder, terrain_shapes = terrain_builder(
+        heights, resolution, origin, contact_gap, terrain_friction, terrain_block
+    )
     xforms = [
         wp.transform(wp.vec3(float(x), float(y), float(z)), wp.quat_identity())
         for (x, y), z in zip(spawn_xy, spawn_z)
@@ -249,7 +298,7 @@ def build_scene(
         undesired_body=(body_start[:, None] + np.asarray(loc["undesired"])[None, :]).astype(np.int32),
         shape_slot=slot,
         foot_shape=foot_shape.astype(np.int32),
-        terrain_shape=int(terrain_shape),
+        terrain_shapes=int(terrain_shapes),
         undesired_names=tuple(robot.undesired_contact_bodies),
     )
     return model, index

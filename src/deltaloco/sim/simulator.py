@@ -58,6 +58,9 @@ class QuadrupedSim:
         warn_linesearch: keep mujoco_warp's printf when a world's line search hits ``ls_iterations``
             (off by default: early in training, with near-random actions, it fires every few steps and
             buries the progress lines of a GPU log; the step itself is unchanged either way).
+        terrain_block: side [m] of the heightfield blocks the terrain is split into (``env.solver.terrain_block``;
+            see ``scene.terrain_builder``: far from one big heightfield's centre, mujoco_warp's contacts
+            blow up); None: one heightfield, as in runs made before the option.
     """
 
     def __init__(
@@ -79,6 +82,7 @@ class QuadrupedSim:
         nconmax: int | None = None,
         njmax: int | None = None,
         warn_linesearch: bool = False,
+        terrain_block: float | None = None,
     ):
         if not sim_dt > 0.0:
             raise ValueError(f"sim_dt must be > 0 [s], got {sim_dt}")
@@ -108,6 +112,7 @@ class QuadrupedSim:
                 device=str(self.device),
                 contact_gap=contact_gap,
                 terrain_friction=terrain_friction,
+                terrain_block=terrain_block,
             )
             self.solver = newton.solvers.SolverMuJoCo(
                 self.model,
@@ -451,7 +456,7 @@ class QuadrupedSim:
                     self.solver.mjc_geom_to_newton_shape,
                     self._shape_slot,
                     self.num_envs * NUM_FEET,
-                    self.index.terrain_shape,
+                    self.index.terrain_shapes,
                 ],
                 outputs=[mjw.geom_friction],
                 device=self.device,
