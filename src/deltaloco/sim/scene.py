@@ -1,7 +1,7 @@
 """Build ONE newton model: a static heightfield terrain (in blocks) shared by ``N`` replicated robots.
 
 Every robot lives in its own newton world (robots never collide with each other); the terrain is a
-global shape (world ``-1``) that every world collides with. The index tables the simulator kernels
+set of global shapes (world ``-1``, one per heightfield block) that every world collides with. The index tables the simulator kernels
 need (coordinate/DOF addresses, foot and body slots) are computed here once, on the host.
 """
 
