@@ -18,7 +18,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from deltaloco.analysis import render
-from deltaloco.analysis.runs import RunSet, load_runs
+from deltaloco.analysis.runs import MIXED_PREFIX, RunSet, load_runs
 from deltaloco.analysis.tables import FlopsFn, build_all, default_flops_fn
 
 FORMATS = ("md", "latex", "csv", "json", "all")
@@ -117,6 +117,9 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
         print(f"deltaloco.tables: error: {e}", file=sys.stderr)
         return 2
     tables = build_all(runset, flops_fn=flops_fn)
+    mixed = sorted({n for t in tables for n in t.footnotes if n.startswith(MIXED_PREFIX)})
+    for text in mixed:
+        print(f"deltaloco.tables: warning: a cell {text}", file=sys.stderr)
 
     figures: list[Path] = []
     if args.figures:

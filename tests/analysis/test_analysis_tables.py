@@ -140,3 +140,41 @@ def test_settings_read_from_run_configs(runs_root):
     assert t.cell("d_p / n_j", "value").text == "48 / 12"
     # No 41x25 DELTA run and no fallback: the high-res shape is unknown, so the row is "—".
     assert t.cell("(H×W×C) std / high", "value").text == "—"
+
+
+def _set_config(run_dir, **dotted):
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(run_dir / "config.yaml")
+    for key, value in dotted.items():
+        OmegaConf.update(cfg, key.replace("__", "."), value, force_add=True)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+
+
+def _mixed_notes(table, row, col):
+    return [
+        table.footnotes[i - 1]
+        for i in table.cell(row, col).notes
+        if "configs differ" in table.footnotes[i - 1]
+    ]
+
+
+def test_seeds_that_differ_only_at_runtime_pool_without_a_note(runs_root):
+    _set_config(runs_root / "delta-26x16-standard-s1", train__max_wall_s=99.0, env__cuda_graph="off")
+    t = build_sim(load_runs(runs_root))
+    assert not any("configs differ" in n for n in t.footnotes)
+    assert t.cell("DELTA", "stepping_stones").n == 2
+
+
+def test_seeds_with_different_settings_are_footnoted(runs_root):
+    s1 = runs_root / "delta-26x16-standard-s1"
+    _set_config(s1, train__runner__actor__distribution_cfg__init_std=1.0, env__solver__new_knob=1)
+    t = build_sim(load_runs(runs_root))
+    for col in ("stepping_stones", "iters_to_90", "hours_to_90"):
+        (note,) = _mixed_notes(t, "DELTA", col)
+        # the changed setting first, with both runs' values; then the key only the newer run has
+        assert "delta-26x16-standard-s0, delta-26x16-standard-s1" in note
+        assert note.index("distribution_cfg.init_std (3.0 / 1.0)") < note.index("new_knob (<absent> / 1)")
+    assert not _mixed_notes(t, "AME", "gaps")  # one run: nothing to pool
+    eff = build_efficiency(load_runs(runs_root), flops_fn=_no_flops)
+    assert _mixed_notes(eff, "DELTA 26x16", "iter_time_s")

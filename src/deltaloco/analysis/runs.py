@@ -383,3 +383,64 @@ def _drop_duplicate_seeds(runset: RunSet) -> None:
             runset.skipped.append((dup.path, reason))
             print(f"deltaloco.tables: skipping {dup.path}: {reason}", file=sys.stderr)
     runset.runs = [r for r in runset.runs if any(r is k for k in keep)]
+
+
+# Config keys that may differ between the seeds of one cell: where and how long a run ran, not what it
+# learned from (a key equal to or below one of these is ignored by :func:`config_differences`).
+RUNTIME_KEYS = (
+    "seed",
+    "device",
+    "resume",
+    "logger",
+    "env.cuda_graph",
+    "train.run_name",
+    "train.runs_dir",
+    "train.max_wall_s",
+    "train.max_iterations",
+    "train.print_every",
+    "train.compile",
+)
+ABSENT = "<absent>"
+MIXED_PREFIX = "pools runs whose configs differ"
+
+
+def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(node, dict):
+        out: dict[str, Any] = {}
+        for k, v in node.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: node}
+
+
+def config_differences(runs: list[Run], ignore: tuple[str, ...] = RUNTIME_KEYS) -> dict[str, list[Any]]:
+    """``{key: [value per run]}`` for every config leaf on which ``runs`` disagree (``ABSENT`` where a
+    run's config lacks the key, e.g. a setting added after it was made), leaving out ``ignore``d keys.
+
+    Runs pooled as seeds of one cell should differ only in their seed; anything listed here is a
+    different experiment (e.g. ``train.runner.actor.distribution_cfg.init_std: [1.0, 3.0]``)."""
+    if len(runs) < 2:
+        return {}
+    flats = [_flat(OmegaConf.to_container(r.config, resolve=False)) for r in runs]
+    keys = sorted(set().union(*flats))
+    out: dict[str, list[Any]] = {}
+    for key in keys:
+        if any(key == p or key.startswith(p + ".") for p in ignore):
+            continue
+        values = [f.get(key, ABSENT) for f in flats]
+        if any(v != values[0] for v in values[1:]):
+            out[key] = values
+    return out
+
+
+def describe_differences(runs: list[Run], *, limit: int = 4) -> str | None:
+    """One line naming the config keys on which ``runs`` differ, with each run's value, or None."""
+    diff = config_differences(runs)
+    if not diff:
+        return None
+    names = ", ".join(r.name for r in runs)
+    # keys every run sets (a changed setting) before keys some runs lack (a setting added later)
+    items = sorted(diff.items(), key=lambda kv: (ABSENT in kv[1], kv[0]))
+    parts = [f"{k} ({' / '.join(map(str, v))})" for k, v in items[:limit]]
+    more = f" and {len(diff) - limit} more" if len(diff) > limit else ""
+    return f"{MIXED_PREFIX}, not only in seed ({names}): {'; '.join(parts)}{more}"

@@ -21,7 +21,7 @@ from deltaloco.analysis import aggregate as agg
 from deltaloco.analysis import paper, settings
 from deltaloco.analysis.paper import PaperValue
 from deltaloco.analysis.render import Cell, Column, Table
-from deltaloco.analysis.runs import ENCODER_LABELS, EVAL_SR_PREFIX, Run, RunSet
+from deltaloco.analysis.runs import ENCODER_LABELS, EVAL_SR_PREFIX, Run, RunSet, describe_differences
 
 STD_MAP = "26x16"
 HIGH_MAP = "41x25"
@@ -83,6 +83,15 @@ def mean_of(per_runs: Sequence[PerRun]) -> PerRun:
 # ---------------------------------------------------------------- cells
 
 
+def mixed_config_note(table: Table, runs: Sequence[Run], *cells: Cell) -> None:
+    """Footnote on ``cells`` when ``runs`` (pooled as seeds) differ in more than their seed."""
+    text = describe_differences(list(runs))
+    if text:
+        number = table.note(text)
+        for cell in cells:
+            cell.notes.append(number)
+
+
 def seed_cell(
     table: Table,
     runs: Sequence[Run],
@@ -111,6 +120,7 @@ def seed_cell(
     st = agg.seed_stats(vals)
     cell.mean, cell.std, cell.n = st.mean, st.std, st.n
     cell.notes += [table.note(n) for n in sorted(notes)]
+    mixed_config_note(table, runs, cell)
     return cell
 
 
@@ -176,6 +186,7 @@ def iterations_cells(table: Table, runs: Sequence[Run], *, what: str) -> tuple[C
         it_cell.notes.append(note)
         h_cell.notes.append(note)
         return it_cell, h_cell
+    mixed_config_note(table, runs, it_cell, h_cell)
     iters, hours = [], []
     for run in runs:
         it = agg.run_iterations_to_threshold(
@@ -366,6 +377,7 @@ def pooled_episode_cell(
         return cell
     st = agg.pooled_stats(means, stds, counts)
     cell.mean, cell.std, cell.n = st.mean, st.std, seeds
+    mixed_config_note(table, runs, cell)
     std_txt = f" ± {st.std:.{decimals}f}" if np.isfinite(st.std) else ""
     cell.extra = f"{std_txt} (n={seeds}, {st.n} ep.)"
     return cell
