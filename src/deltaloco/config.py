@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -53,3 +54,29 @@ def resolve_device(device: str) -> str:
     import torch
 
     return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def flatten(node: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested container (``OmegaConf.to_container``) as ``{"a.b.c": leaf}``."""
+    if isinstance(node, dict):
+        out: dict[str, Any] = {}
+        for k, v in node.items():
+            out.update(flatten(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: node}
+
+
+INVOCATION_KEYS = (
+    "resume",
+    "device",
+    "logger",
+    "train.if_exists",
+    "train.max_wall_s",
+    "train.print_every",
+    "train.compile",
+    "env.cuda_graph",
+    "train.runs_dir",
+    "train.run_name",
+)
+"""Config keys (and key prefixes) that belong to one invocation, not to the run: they may differ between
+the stored ``config.yaml`` and a re-run of the same job without making it a different experiment."""

@@ -34,7 +34,7 @@ import hydra.utils
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.config import conf_dir, resolve_device
+from deltaloco.config import INVOCATION_KEYS, conf_dir, flatten, resolve_device
 from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.provenance import device_name, git_commit
 from deltaloco.rl.logging import MetricsTable, read_status, record_segment, write_status
@@ -48,21 +48,6 @@ from deltaloco.rl.runner import (
 
 IF_EXISTS = ("new", "skip_or_resume")
 """Valid ``train.if_exists`` values."""
-
-INVOCATION_KEYS = (
-    "resume",
-    "device",
-    "logger",
-    "train.if_exists",
-    "train.max_wall_s",
-    "train.print_every",
-    "train.compile",
-    "env.cuda_graph",
-    "train.runs_dir",
-    "train.run_name",
-)
-"""Config keys (and key prefixes) that belong to one invocation, not to the run: they may differ between
-the stored ``config.yaml`` and a re-run of the same job without making it a different experiment."""
 
 MATMUL_PRECISIONS = ("highest", "high", "medium")
 """Valid ``train.matmul_precision`` values (``torch.set_float32_matmul_precision``)."""
@@ -116,20 +101,11 @@ class RunPlan:
     checkpoint_iteration: int = -1
 
 
-def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(node, dict):
-        out: dict[str, Any] = {}
-        for k, v in node.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: node}
-
-
 def config_diff(stored: DictConfig, current: DictConfig, *, limit: int = 8) -> list[str]:
     """Resolved keys whose values differ between two run configs, ignoring :data:`INVOCATION_KEYS`;
     each entry ``"key: stored -> current"`` (at most ``limit``, then a count)."""
-    a = _flatten(OmegaConf.to_container(stored, resolve=True))
-    b = _flatten(OmegaConf.to_container(current, resolve=True))
+    a = flatten(OmegaConf.to_container(stored, resolve=True))
+    b = flatten(OmegaConf.to_container(current, resolve=True))
 
     def ignored(key: str) -> bool:
         return any(key == k or key.startswith(k + ".") for k in INVOCATION_KEYS)

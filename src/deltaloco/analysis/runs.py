@@ -24,6 +24,8 @@ from typing import Any
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
+from deltaloco.config import INVOCATION_KEYS, flatten
+
 # Columns of metrics.csv this package reads; eval_sr/<terrain> columns are found by prefix.
 METRICS_REQUIRED = ("iteration", "time_iter_s", "evaluated", "checkpointed")
 EVAL_SR_PREFIX = "eval_sr/"
@@ -387,30 +389,9 @@ def _drop_duplicate_seeds(runset: RunSet) -> None:
 
 # Config keys that may differ between the seeds of one cell: where and how long a run ran, not what it
 # learned from (a key equal to or below one of these is ignored by :func:`config_differences`).
-RUNTIME_KEYS = (
-    "seed",
-    "device",
-    "resume",
-    "logger",
-    "env.cuda_graph",
-    "train.run_name",
-    "train.runs_dir",
-    "train.max_wall_s",
-    "train.max_iterations",
-    "train.print_every",
-    "train.compile",
-)
+RUNTIME_KEYS = (*INVOCATION_KEYS, "seed", "train.max_iterations")
 ABSENT = "<absent>"
 MIXED_PREFIX = "pools runs whose configs differ"
-
-
-def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(node, dict):
-        out: dict[str, Any] = {}
-        for k, v in node.items():
-            out.update(_flat(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: node}
 
 
 def config_differences(runs: list[Run], ignore: tuple[str, ...] = RUNTIME_KEYS) -> dict[str, list[Any]]:
@@ -421,7 +402,7 @@ def config_differences(runs: list[Run], ignore: tuple[str, ...] = RUNTIME_KEYS) 
     different experiment (e.g. ``train.runner.actor.distribution_cfg.init_std: [1.0, 3.0]``)."""
     if len(runs) < 2:
         return {}
-    flats = [_flat(OmegaConf.to_container(r.config, resolve=False)) for r in runs]
+    flats = [flatten(OmegaConf.to_container(r.config, resolve=False)) for r in runs]
     keys = sorted(set().union(*flats))
     out: dict[str, list[Any]] = {}
     for key in keys:
