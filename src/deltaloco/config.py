@@ -56,6 +56,11 @@ def resolve_device(device: str) -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
+def under(key: str, prefixes: Sequence[str]) -> bool:
+    """Whether dotted ``key`` is one of ``prefixes`` or below one (``"a.b"`` is under ``"a"``)."""
+    return any(key == p or key.startswith(p + ".") for p in prefixes)
+
+
 def flatten(node: Any, prefix: str = "") -> dict[str, Any]:
     """A nested container (``OmegaConf.to_container``) as ``{"a.b.c": leaf}``."""
     if isinstance(node, dict):

@@ -34,7 +34,7 @@ import hydra.utils
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.config import INVOCATION_KEYS, conf_dir, flatten, resolve_device
+from deltaloco.config import INVOCATION_KEYS, conf_dir, flatten, resolve_device, under
 from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.provenance import device_name, git_commit
 from deltaloco.rl.logging import MetricsTable, read_status, record_segment, write_status
@@ -107,11 +107,10 @@ def config_diff(stored: DictConfig, current: DictConfig, *, limit: int = 8) -> l
     a = flatten(OmegaConf.to_container(stored, resolve=True))
     b = flatten(OmegaConf.to_container(current, resolve=True))
 
-    def ignored(key: str) -> bool:
-        return any(key == k or key.startswith(k + ".") for k in INVOCATION_KEYS)
-
     missing = object()
-    keys = sorted(k for k in set(a) | set(b) if not ignored(k) and a.get(k, missing) != b.get(k, missing))
+    keys = sorted(
+        k for k in set(a) | set(b) if not under(k, INVOCATION_KEYS) and a.get(k, missing) != b.get(k, missing)
+    )
     out = [f"{k}: {a.get(k, '<absent>')!r} -> {b.get(k, '<absent>')!r}" for k in keys[:limit]]
     if len(keys) > limit:
         out.append(f"... and {len(keys) - limit} more")

@@ -24,7 +24,7 @@ from typing import Any
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.config import INVOCATION_KEYS, flatten
+from deltaloco.config import INVOCATION_KEYS, flatten, under
 
 # Columns of metrics.csv this package reads; eval_sr/<terrain> columns are found by prefix.
 METRICS_REQUIRED = ("iteration", "time_iter_s", "evaluated", "checkpointed")
@@ -406,7 +406,7 @@ def config_differences(runs: list[Run], ignore: tuple[str, ...] = RUNTIME_KEYS) 
     keys = sorted(set().union(*flats))
     out: dict[str, list[Any]] = {}
     for key in keys:
-        if any(key == p or key.startswith(p + ".") for p in ignore):
+        if under(key, ignore):
             continue
         values = [f.get(key, ABSENT) for f in flats]
         if any(v != values[0] for v in values[1:]):
