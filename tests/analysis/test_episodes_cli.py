@@ -14,8 +14,9 @@ def test_episode_table_of_a_real_run(tmp_path, capsys):
     runs = smoke_run(tmp_path, "train.max_iterations=1", "encoder=mlp")
     (run,) = runs.iterdir()
     out = tmp_path / "episodes.csv"
-    # 400 policy steps are one 4 s episode at 100 Hz: every env ends at least one
-    assert episodes.main([str(run), "--envs", "3", "--steps", "400", "--out", str(out)]) == 0
+    # 1 s episodes (instead of 4 s) keep it quick: 100 policy steps at 100 Hz, every env ends at least one
+    short = ["--set", "env.episode_length_s=1.0"]
+    assert episodes.main([str(run), "--envs", "3", "--steps", "100", *short, "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "sampled actions" in text and "timeout_travel_ratio" in text
     df = pd.read_csv(out, comment="#")
@@ -26,7 +27,7 @@ def test_episode_table_of_a_real_run(tmp_path, capsys):
     rule = (df["travel_ratio"] >= 0.8) & ~df["failed"]
     assert (df["success"] == rule).all()
     assert (
-        df["stage"].between(1, 10).all() and (df["time_s"] > 0).all() and (df["time_s"] <= 4.0 + 1e-6).all()
+        df["stage"].between(1, 10).all() and (df["time_s"] > 0).all() and (df["time_s"] <= 1.0 + 1e-6).all()
     )
     header = out.read_text().splitlines()[0]
     assert header.startswith("# checkpoint: ") and "model_0.pt" in header
@@ -41,10 +42,11 @@ def test_episode_table_of_a_real_run(tmp_path, capsys):
     assert "no such run directory" in capsys.readouterr().err
     # --set: the same policy on another env setting (here a fixed command), recorded in the header
     fixed = tmp_path / "fixed.csv"
-    sets = ["--set", "env.commands.lin_vel_x=[0.5,0.5]", "--set", "env.commands.lin_vel_y=[0.0,0.0]"]
-    assert episodes.main([str(run), "--envs", "2", "--steps", "400", *sets, "--out", str(fixed)]) == 0
+    sets = ["--set", "env.commands.lin_vel_x=[0.5,0.5]", "--set", "env.commands.lin_vel_y=[0.0,0.0]", *short]
+    assert episodes.main([str(run), "--envs", "2", "--steps", "100", *sets, "--out", str(fixed)]) == 0
     df = pd.read_csv(fixed, comment="#")
     assert len(df) >= 2 and (df["v_x"] == 0.5).all() and (df["v_y"] == 0.0).all()
     assert (
-        "# overrides: env.commands.lin_vel_x=[0.5,0.5] env.commands.lin_vel_y=[0.0,0.0]" in fixed.read_text()
+        "# overrides: env.commands.lin_vel_x=[0.5,0.5] env.commands.lin_vel_y=[0.0,0.0] env.episode_length_s=1.0"
+        in fixed.read_text()
     )
