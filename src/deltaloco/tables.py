@@ -104,7 +104,7 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="root of the run directories")
     parser.add_argument("--out", type=Path, default=Path("results/tables"), help="output folder")
     parser.add_argument("--format", choices=FORMATS, default="all", help="output format (json: stdout)")
-    parser.add_argument("--figures", action="store_true", help="also write learning-curve PNGs")
+    parser.add_argument("--figures", action="store_true", help="also write learning- and training-curve PNGs")
     parser.add_argument("--include-unfinished", action="store_true", help="use runs not yet finished")
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
@@ -123,9 +123,11 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
 
     figures: list[Path] = []
     if args.figures:
-        from deltaloco.analysis.figures import learning_curves
+        from deltaloco.analysis.figures import learning_curves, training_curves
 
-        figures = learning_curves(runset, args.out / "figures")
+        figures = learning_curves(runset, args.out / "figures") + training_curves(
+            runset, args.out / "figures"
+        )
 
     if args.format == "json":
         payload = {"runs_root": str(runset.root), "runs": _runs_json(runset)}

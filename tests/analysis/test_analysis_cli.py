@@ -26,6 +26,7 @@ def test_cli_writes_every_format(runs_root, tmp_path, capsys):
     assert "delta-26x16-standard-s0" in readme and "abc1234" in readme  # run + its commit
     png = out / "figures" / "learning_curves_26x16_standard.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "training_curves_" not in readme  # these constructed runs log no curriculum
     sim = render.read_csv(out / "table_sim.csv")
     assert sim.loc[(sim["row"] == "DELTA") & (sim["column"] == "iters_to_90"), "mean"].item() == 225.0
     # Regenerating into the same folder is allowed (README carries our mark).

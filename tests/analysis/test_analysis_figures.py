@@ -1,4 +1,4 @@
-"""Learning-curve statistics (hand-computed) and the PNG writer."""
+"""Learning- and training-curve statistics (hand-computed) and the PNG writers."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import pytest
 from analysis_runs import make_run, metrics_frame
 
-from deltaloco.analysis.figures import curve_stats, learning_curves
+from deltaloco.analysis.figures import curve_stats, learning_curves, training_curves, training_stats
 from deltaloco.analysis.runs import load_runs
 
 
@@ -32,3 +32,54 @@ def test_learning_curves_one_png_per_group(tmp_path):
         "learning_curves_41x25_fine.png",
     ]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+
+
+def _with_curriculum(stages, emas_a, emas_b):
+    """A metrics table whose iterations log the mean stage and two terrains' success EMAs."""
+    df = metrics_frame([0.0], interval=len(stages))
+    return df.assign(
+        **{
+            "curriculum/mean_stage": stages,
+            "curriculum/success_ema/hills": emas_a,
+            "curriculum/success_ema/slope": emas_b,
+        }
+    )
+
+
+def test_training_stats_mean_band_over_seeds(tmp_path):
+    root = tmp_path / "runs"
+    make_run(
+        root,
+        "a",
+        encoder="mlp",
+        seed=0,
+        metrics=_with_curriculum([1.0, 1.5, 2.0], [0.0, 0.2, 0.4], [0.2] * 3),
+    )
+    make_run(
+        root,
+        "b",
+        encoder="mlp",
+        seed=1,
+        metrics=_with_curriculum([1.0, 2.5, 3.0], [0.0, 0.6, 0.8], [0.4] * 3),
+    )
+    runs = load_runs(root).runs
+    stage = training_stats(runs, "mean_stage")
+    assert stage["iteration"].tolist() == [0, 1, 2] and stage["n"].tolist() == [2, 2, 2]
+    assert stage["mean"].tolist() == pytest.approx([1.0, 2.0, 2.5])
+    assert stage["std"].tolist() == pytest.approx([0.0, math.sqrt(0.5), math.sqrt(0.5)])
+    # the success EMA is first averaged over terrains within a run, then over seeds
+    ema = training_stats(runs, "success_ema")
+    assert ema["mean"].tolist() == pytest.approx([0.15, 0.35, 0.45])
+    with pytest.raises(ValueError, match="valid: mean_stage, success_ema"):
+        training_stats(runs, "stage")
+
+
+def test_training_curves_skip_groups_without_a_curriculum(tmp_path):
+    root = tmp_path / "runs"
+    make_run(root, "a", encoder="delta", metrics=_with_curriculum([1.0, 1.2], [0.1, 0.2], [0.0, 0.1]))
+    make_run(
+        root, "b", encoder="ame", map_option="high", metrics=metrics_frame([0.1])
+    )  # no curriculum logged
+    paths = training_curves(load_runs(root), tmp_path / "fig")
+    assert [p.name for p in paths] == ["training_curves_26x16_standard.png"]
+    assert paths[0].read_bytes()[:4] == b"\x89PNG"

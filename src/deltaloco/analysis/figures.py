@@ -1,6 +1,12 @@
-"""Learning curves: mean stage-10 SR over the training terrains vs iteration, one line per encoder
-(mean over seeds, band ± one sample std where >= 2 seeds evaluated that iteration), one PNG per
-(map size, curriculum) group of runs."""
+"""Learning curves, one line per encoder (mean over seeds, band ± one sample std where >= 2 seeds have that
+iteration), one PNG per (map size, curriculum) group of runs:
+
+- ``learning_curves_<map>_<curriculum>.png``: the in-training evaluations' mean stage-10 SR over the
+  training terrains vs iteration (the paper's success rate);
+- ``training_curves_<map>_<curriculum>.png``: what the training itself logs every iteration, the
+  curriculum's mean stage and the success EMA (mean over terrains), which move long before a policy
+  passes any stage-10 course.
+"""
 
 from __future__ import annotations
 
@@ -10,27 +16,45 @@ from pathlib import Path
 import pandas as pd
 
 from deltaloco.analysis import aggregate as agg
-from deltaloco.analysis import paper
+from deltaloco.analysis import compare, paper
 from deltaloco.analysis.runs import Run, RunSet
 
 # Paper row order first; anything else after, alphabetically.
 _ORDER = ("MLP", "AME", "DELTA", "w/o Scout", "w/o Adapt. Patch", "Fixed Sampling")
 
 
+# The per-iteration training curves drawn by training_curves: (compare.curves column, axis label).
+TRAINING_PANELS = (
+    ("mean_stage", "curriculum stage (mean over terrains)"),
+    ("success_ema", "training success rate (EMA, mean over terrains)"),
+)
+
+
+def _seed_stats(frames: list[pd.DataFrame], column: str) -> pd.DataFrame:
+    """Per iteration over one frame per seed: ``mean``, ``std`` (sample, NaN below 2 seeds) and ``n`` of
+    the finite values of ``column``. Columns ``iteration, mean, std, n``; iterations sorted."""
+    frames = [f[["iteration", column]].dropna() for f in frames]
+    frames = [f for f in frames if not f.empty]
+    if not frames:
+        return pd.DataFrame(columns=["iteration", "mean", "std", "n"])
+    g = pd.concat(frames, ignore_index=True).groupby("iteration")[column]
+    out = pd.DataFrame({"mean": g.mean(), "std": g.std(ddof=1), "n": g.count()}).reset_index()
+    return out.sort_values("iteration").reset_index(drop=True)
+
+
 def curve_stats(runs: list[Run]) -> pd.DataFrame:
     """Per iteration: ``mean``, ``std`` (sample, NaN below 2 seeds) and ``n`` of the seeds' mean
     stage-10 SR [%]. Columns ``iteration, mean, std, n``; iterations sorted."""
-    frames = []
-    for i, run in enumerate(runs):
-        c = agg.eval_curve(run.metrics)
-        frames.append(c.assign(seed=i))
-    if not frames:
-        return pd.DataFrame(columns=["iteration", "mean", "std", "n"])
-    df = pd.concat(frames, ignore_index=True)
-    df["mean_sr"] *= 100.0
-    g = df.groupby("iteration")["mean_sr"]
-    out = pd.DataFrame({"mean": g.mean(), "std": g.std(ddof=1), "n": g.count()}).reset_index()
-    return out.sort_values("iteration").reset_index(drop=True)
+    frames = [agg.eval_curve(run.metrics).assign(mean_sr=lambda d: d["mean_sr"] * 100.0) for run in runs]
+    return _seed_stats(frames, "mean_sr")
+
+
+def training_stats(runs: list[Run], column: str) -> pd.DataFrame:
+    """:func:`curve_stats` of a per-iteration training curve: ``column`` is one of
+    :data:`compare.CURVES` (``mean_stage``: stage 1..10; ``success_ema``: a fraction)."""
+    if column not in compare.CURVES:
+        raise ValueError(f"unknown training curve {column!r}; valid: {', '.join(compare.CURVES)}")
+    return _seed_stats([compare.curves(run.metrics) for run in runs], column)
 
 
 def _group(runset: RunSet) -> dict[tuple[str, str], dict[str, list[Run]]]:
@@ -44,13 +68,37 @@ def _order_key(label: str) -> tuple[int, str]:
     return (_ORDER.index(label), "") if label in _ORDER else (len(_ORDER), label)
 
 
-def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
-    """Write ``learning_curves_<map>_<curriculum>.png`` into ``out_dir``; returns the paths."""
+def _color(encoder: str) -> str:
+    """A fixed colour per encoder, so the same encoder looks the same in every figure."""
+    return f"C{_order_key(encoder)[0] % 10}"
+
+
+def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float) -> None:
+    """One encoder's mean line and ± std band (clipped to [lo, hi]) on ``ax``."""
+    ax.plot(st["iteration"], st["mean"], color=color, label=label)
+    band = st.dropna(subset=["std"])
+    ax.fill_between(
+        band["iteration"],
+        (band["mean"] - band["std"]).clip(lower=lo),
+        (band["mean"] + band["std"]).clip(upper=hi),
+        color=color,
+        alpha=0.2,
+        linewidth=0,
+    )
+
+
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
+    """Write ``learning_curves_<map>_<curriculum>.png`` into ``out_dir``; returns the paths."""
+    plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for (map_tag, curriculum), by_enc in sorted(_group(runset).items()):
@@ -60,18 +108,7 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
             st = curve_stats(by_enc[enc])
             if st.empty:
                 continue
-            # A fixed colour per encoder, so the same encoder looks the same in every figure.
-            color = f"C{_order_key(enc)[0] % 10}"
-            ax.plot(st["iteration"], st["mean"], color=color, label=f"{enc} (n={len(by_enc[enc])})")
-            band = st.dropna(subset=["std"])
-            ax.fill_between(
-                band["iteration"],
-                (band["mean"] - band["std"]).clip(lower=0.0),
-                (band["mean"] + band["std"]).clip(upper=100.0),
-                color=color,
-                alpha=0.2,
-                linewidth=0,
-            )
+            _band(ax, st, _color(enc), f"{enc} (n={len(by_enc[enc])})", 0.0, 100.0)
             drawn += 1
         if not drawn:
             plt.close(fig)
@@ -85,6 +122,38 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         fig.tight_layout()
         path = out_dir / f"learning_curves_{map_tag}_{curriculum}.png"
+        fig.savefig(path)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
+    """Write ``training_curves_<map>_<curriculum>.png`` (one panel per :data:`TRAINING_PANELS` curve)
+    into ``out_dir``; returns the paths. A group none of whose runs logged the curriculum is skipped."""
+    plt = _pyplot()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for (map_tag, curriculum), by_enc in sorted(_group(runset).items()):
+        stats = {
+            enc: [training_stats(by_enc[enc], col) for col, _ in TRAINING_PANELS]
+            for enc in sorted(by_enc, key=_order_key)
+        }
+        if all(st.empty for per_enc in stats.values() for st in per_enc):
+            continue
+        fig, axes = plt.subplots(1, len(TRAINING_PANELS), figsize=(10.0, 3.6), dpi=150)
+        for k, ((col, label), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
+            for enc, per_enc in stats.items():
+                if not per_enc[k].empty:
+                    lo, hi = (1.0, 10.0) if col == "mean_stage" else (0.0, 1.0)
+                    _band(ax, per_enc[k], _color(enc), f"{enc} (n={len(by_enc[enc])})", lo, hi)
+            ax.set_xlabel("iteration")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        axes[0].legend(loc="upper left", fontsize="small")
+        fig.suptitle(f"Training curves, map {map_tag}, curriculum {curriculum}")
+        fig.tight_layout()
+        path = out_dir / f"training_curves_{map_tag}_{curriculum}.png"
         fig.savefig(path)
         plt.close(fig)
         paths.append(path)
