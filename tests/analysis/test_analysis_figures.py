@@ -48,20 +48,9 @@ def _with_curriculum(stages, emas_a, emas_b):
 
 def test_training_stats_mean_band_over_seeds(tmp_path):
     root = tmp_path / "runs"
-    make_run(
-        root,
-        "a",
-        encoder="mlp",
-        seed=0,
-        metrics=_with_curriculum([1.0, 1.5, 2.0], [0.0, 0.2, 0.4], [0.2] * 3),
-    )
-    make_run(
-        root,
-        "b",
-        encoder="mlp",
-        seed=1,
-        metrics=_with_curriculum([1.0, 2.5, 3.0], [0.0, 0.6, 0.8], [0.4] * 3),
-    )
+    seeds = [([1.0, 1.5, 2.0], [0.0, 0.2, 0.4], [0.2] * 3), ([1.0, 2.5, 3.0], [0.0, 0.6, 0.8], [0.4] * 3)]
+    for seed, curves in enumerate(seeds):
+        make_run(root, f"s{seed}", encoder="mlp", seed=seed, metrics=_with_curriculum(*curves))
     runs = load_runs(root).runs
     stage = training_stats(runs, "mean_stage")
     assert stage["iteration"].tolist() == [0, 1, 2] and stage["n"].tolist() == [2, 2, 2]

@@ -96,6 +96,13 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     """Write ``learning_curves_<map>_<curriculum>.png`` into ``out_dir``; returns the paths."""
     plt = _pyplot()
@@ -120,11 +127,7 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         ax.set_title(f"Learning curves, map {map_tag}, curriculum {curriculum}")
         ax.legend(loc="lower right", fontsize="small")
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        path = out_dir / f"learning_curves_{map_tag}_{curriculum}.png"
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(plt, fig, out_dir / f"learning_curves_{map_tag}_{curriculum}.png"))
     return paths
 
 
@@ -152,9 +155,5 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
             ax.grid(alpha=0.3)
         axes[0].legend(loc="upper left", fontsize="small")
         fig.suptitle(f"Training curves, map {map_tag}, curriculum {curriculum}")
-        fig.tight_layout()
-        path = out_dir / f"training_curves_{map_tag}_{curriculum}.png"
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(plt, fig, out_dir / f"training_curves_{map_tag}_{curriculum}.png"))
     return paths
