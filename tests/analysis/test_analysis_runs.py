@@ -51,6 +51,18 @@ def test_unfinished_and_unreadable_runs_are_skipped(tmp_path):
     assert {r.name for r in load_runs(root, include_unfinished=True).runs} == {"done", "busy"}
 
 
+def test_symlinked_runs_are_read_once_and_a_link_cycle_ends(tmp_path):
+    make_run(tmp_path / "elsewhere", "kept", encoder="mlp", metrics=metrics_frame([0.5]))
+    root = tmp_path / "set"
+    make_run(root, "local", encoder="delta", metrics=metrics_frame([0.5]))
+    (root / "linked").symlink_to(tmp_path / "elsewhere" / "kept", target_is_directory=True)
+    (root / "again").symlink_to(tmp_path / "elsewhere" / "kept", target_is_directory=True)
+    (root / "local" / "loop").symlink_to(root, target_is_directory=True)  # a cycle back to the root
+    rs = load_runs(root)
+    assert sorted(r.encoder for r in rs.runs) == ["DELTA", "MLP"]  # "again" is the same folder as "linked"
+    assert [r.path.name for r in rs.runs if r.encoder == "MLP"] == ["again"]
+
+
 def test_sr_must_be_fractions(tmp_path):
     root = tmp_path / "runs"
     m = metrics_frame([0.5])

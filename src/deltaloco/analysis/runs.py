@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -247,13 +248,31 @@ def _expected() -> str:
     )
 
 
+def _config_files(root: Path) -> list[Path]:
+    """Every ``config.yaml`` below ``root``, following symlinked folders (a folder of links to runs kept
+    elsewhere is a run set too); each real folder is read once, so a link cycle ends."""
+    seen: set[str] = set()
+    found = []
+    for top, subdirs, files in os.walk(root, followlinks=True):
+        real = os.path.realpath(top)
+        if real in seen:
+            subdirs.clear()
+            continue
+        seen.add(real)
+        subdirs.sort()
+        if "config.yaml" in files:
+            found.append(Path(top) / "config.yaml")
+    return sorted(found)
+
+
 def find_run_dirs(root: Path) -> list[Path]:
-    """Run directories below ``root`` (sorted); hidden folders such as ``.hydra`` are skipped."""
+    """Run directories below ``root`` (sorted), symlinked ones included; hidden folders such as
+    ``.hydra`` are skipped."""
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"runs directory {str(root)!r} does not exist; {_expected()}")
     dirs = []
-    for cfg in sorted(root.rglob("config.yaml")):
+    for cfg in _config_files(root):
         rel = cfg.parent.relative_to(root)
         if any(part.startswith(".") for part in rel.parts):
             continue
