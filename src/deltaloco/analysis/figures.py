@@ -25,8 +25,8 @@ _ORDER = ("MLP", "AME", "DELTA", "w/o Scout", "w/o Adapt. Patch", "Fixed Samplin
 
 # The per-iteration training curves drawn by training_curves: (compare.curves column, axis label).
 TRAINING_PANELS = (
-    ("mean_stage", "curriculum stage (mean over terrains)"),
-    ("success_ema", "training success rate (EMA, mean over terrains)"),
+    ("mean_stage", "curriculum stage"),
+    ("success_ema", "training success rate (EMA)"),
 )
 
 
@@ -97,7 +97,8 @@ def _pyplot():
 
 
 def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -144,7 +145,7 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         }
         if all(st.empty for per_enc in stats.values() for st in per_enc):
             continue
-        fig, axes = plt.subplots(1, len(TRAINING_PANELS), figsize=(10.0, 3.6), dpi=150)
+        fig, axes = plt.subplots(1, len(TRAINING_PANELS), figsize=(10.0, 3.8), dpi=150, layout="constrained")
         for k, ((col, label), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
             for enc, per_enc in stats.items():
                 if not per_enc[k].empty:
@@ -154,6 +155,6 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         axes[0].legend(loc="upper left", fontsize="small")
-        fig.suptitle(f"Training curves, map {map_tag}, curriculum {curriculum}")
+        fig.suptitle(f"Training curves (mean over terrains), map {map_tag}, curriculum {curriculum}")
         paths.append(_save(plt, fig, out_dir / f"training_curves_{map_tag}_{curriculum}.png"))
     return paths
