@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pandas as pd
 import pytest
 from analysis_runs import make_run, metrics_frame
 
@@ -70,5 +71,11 @@ def test_training_curves_skip_groups_without_a_curriculum(tmp_path):
         root, "b", encoder="ame", map_option="high", metrics=metrics_frame([0.1])
     )  # no curriculum logged
     paths = training_curves(load_runs(root), tmp_path / "fig")
-    assert [p.name for p in paths] == ["training_curves_26x16_standard.png"]
+    assert [p.name for p in paths] == [
+        "training_curves_26x16_standard.png",
+        "training_curves_26x16_standard.csv",
+    ]
     assert paths[0].read_bytes()[:4] == b"\x89PNG"
+    table = pd.read_csv(paths[1])
+    stage = table[(table["encoder"] == "DELTA") & (table["curve"] == "mean_stage")]
+    assert stage["mean"].tolist() == pytest.approx([1.0, 1.2]) and stage["n"].tolist() == [1, 1]

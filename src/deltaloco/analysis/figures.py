@@ -3,7 +3,7 @@ iteration), one PNG per (map size, curriculum) group of runs:
 
 - ``learning_curves_<map>_<curriculum>.png``: the in-training evaluations' mean stage-10 SR over the
   training terrains vs iteration (the paper's success rate);
-- ``training_curves_<map>_<curriculum>.png``: what the training itself logs every iteration, the
+- ``training_curves_<map>_<curriculum>.{png,csv}``: what the training itself logs every iteration, the
   curriculum's mean stage and the success EMA (mean over terrains), which move long before a policy
   passes any stage-10 course.
 """
@@ -133,8 +133,9 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
 
 
 def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
-    """Write ``training_curves_<map>_<curriculum>.png`` (one panel per :data:`TRAINING_PANELS` curve)
-    into ``out_dir``; returns the paths. A group none of whose runs logged the curriculum is skipped."""
+    """Write ``training_curves_<map>_<curriculum>.png`` (one panel per :data:`TRAINING_PANELS` curve) and
+    the plotted numbers beside it as ``.csv`` (``encoder, curve, iteration, mean, std, n``) into
+    ``out_dir``; returns the paths. A group none of whose runs logged the curriculum is skipped."""
     plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -156,5 +157,15 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
             ax.grid(alpha=0.3)
         axes[0].legend(loc="upper left", fontsize="small")
         fig.suptitle(f"Training curves (mean over terrains), map {map_tag}, curriculum {curriculum}")
-        paths.append(_save(plt, fig, out_dir / f"training_curves_{map_tag}_{curriculum}.png"))
+        stem = out_dir / f"training_curves_{map_tag}_{curriculum}"
+        paths.append(_save(plt, fig, stem.with_suffix(".png")))
+        rows = [
+            st.assign(encoder=enc, curve=col)
+            for enc, per_enc in stats.items()
+            for (col, _), st in zip(TRAINING_PANELS, per_enc, strict=True)
+            if not st.empty
+        ]
+        table = pd.concat(rows, ignore_index=True)[["encoder", "curve", "iteration", "mean", "std", "n"]]
+        table.to_csv(stem.with_suffix(".csv"), index=False, float_format="%.6g")
+        paths.append(stem.with_suffix(".csv"))
     return paths
