@@ -67,9 +67,8 @@ def test_training_stats_mean_band_over_seeds(tmp_path):
 def test_training_curves_skip_groups_without_a_curriculum(tmp_path):
     root = tmp_path / "runs"
     make_run(root, "a", encoder="delta", metrics=_with_curriculum([1.0, 1.2], [0.1, 0.2], [0.0, 0.1]))
-    make_run(
-        root, "b", encoder="ame", map_option="high", metrics=metrics_frame([0.1])
-    )  # no curriculum logged
+    # "b" logs no curriculum columns
+    make_run(root, "b", encoder="ame", map_option="high", metrics=metrics_frame([0.1]))
     paths = training_curves(load_runs(root), tmp_path / "fig")
     assert [p.name for p in paths] == [
         "training_curves_26x16_standard.png",

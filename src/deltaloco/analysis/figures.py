@@ -23,10 +23,11 @@ from deltaloco.analysis.runs import Run, RunSet
 _ORDER = ("MLP", "AME", "DELTA", "w/o Scout", "w/o Adapt. Patch", "Fixed Sampling")
 
 
-# The per-iteration training curves drawn by training_curves: (compare.curves column, axis label).
+# The per-iteration training curves drawn by training_curves: (compare.curves column, axis label, the
+# curve's range, to which the ± std band is clipped).
 TRAINING_PANELS = (
-    ("mean_stage", "curriculum stage"),
-    ("success_ema", "training success rate (EMA)"),
+    ("mean_stage", "curriculum stage", (1.0, 10.0)),
+    ("success_ema", "training success rate (EMA)", (0.0, 1.0)),
 )
 
 
@@ -141,16 +142,15 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     paths = []
     for (map_tag, curriculum), by_enc in sorted(_group(runset).items()):
         stats = {
-            enc: [training_stats(by_enc[enc], col) for col, _ in TRAINING_PANELS]
+            enc: [training_stats(by_enc[enc], col) for col, _, _ in TRAINING_PANELS]
             for enc in sorted(by_enc, key=_order_key)
         }
         if all(st.empty for per_enc in stats.values() for st in per_enc):
             continue
         fig, axes = plt.subplots(1, len(TRAINING_PANELS), figsize=(10.0, 3.8), dpi=150, layout="constrained")
-        for k, ((col, label), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
+        for k, ((_, label, (lo, hi)), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
             for enc, per_enc in stats.items():
                 if not per_enc[k].empty:
-                    lo, hi = (1.0, 10.0) if col == "mean_stage" else (0.0, 1.0)
                     _band(ax, per_enc[k], _color(enc), f"{enc} (n={len(by_enc[enc])})", lo, hi)
             ax.set_xlabel("iteration")
             ax.set_ylabel(label)
@@ -162,7 +162,7 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         rows = [
             st.assign(encoder=enc, curve=col)
             for enc, per_enc in stats.items()
-            for (col, _), st in zip(TRAINING_PANELS, per_enc, strict=True)
+            for (col, _, _), st in zip(TRAINING_PANELS, per_enc, strict=True)
             if not st.empty
         ]
         table = pd.concat(rows, ignore_index=True)[["encoder", "curve", "iteration", "mean", "std", "n"]]
