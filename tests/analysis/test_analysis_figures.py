@@ -7,6 +7,7 @@ import math
 import pandas as pd
 import pytest
 from analysis_runs import make_run, metrics_frame
+from omegaconf import OmegaConf
 
 from deltaloco.analysis.figures import curve_stats, learning_curves, training_curves, training_stats
 from deltaloco.analysis.runs import load_runs
@@ -78,3 +79,20 @@ def test_training_curves_skip_groups_without_a_curriculum(tmp_path):
     table = pd.read_csv(paths[1])
     stage = table[(table["encoder"] == "DELTA") & (table["curve"] == "mean_stage")]
     assert stage["mean"].tolist() == pytest.approx([1.0, 1.2]) and stage["n"].tolist() == [1, 1]
+
+
+def test_training_curves_note_seeds_of_a_mixed_config(tmp_path):
+    root = tmp_path / "runs"
+    curves = ([1.0, 1.2], [0.1, 0.2], [0.0, 0.1])
+    for seed in (0, 1):
+        make_run(root, f"delta-s{seed}", encoder="delta", seed=seed, metrics=_with_curriculum(*curves))
+    make_run(root, "mlp-s0", encoder="mlp", metrics=_with_curriculum(*curves))
+    cfg_path = root / "delta-s1" / "config.yaml"
+    cfg = OmegaConf.load(cfg_path)
+    cfg.env.num_envs = 7
+    cfg_path.write_text(OmegaConf.to_yaml(cfg))
+    table = pd.read_csv(training_curves(load_runs(root), tmp_path / "fig")[1], keep_default_na=False)
+    notes = table.groupby("encoder")["note"].unique()
+    (delta,) = notes["DELTA"]
+    assert "differ" in delta and "delta-s0, delta-s1" in delta and "env.num_envs" in delta
+    assert notes["MLP"].tolist() == [""]  # one seed: nothing pooled, nothing to note

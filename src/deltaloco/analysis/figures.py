@@ -6,6 +6,9 @@ iteration), one PNG per (map size, curriculum) group of runs:
 - ``training_curves_<map>_<curriculum>.{png,csv}``: what the training itself logs every iteration, the
   curriculum's mean stage and the success EMA (mean over terrains), which move long before a policy
   passes any stage-10 course.
+
+A line whose seeds differ in more than their seed (a mixed config, as the tables footnote it) is marked
+``[k]`` in the legend, with the differences written under the figure and in the CSV's ``note`` column.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import pandas as pd
 
 from deltaloco.analysis import aggregate as agg
 from deltaloco.analysis import compare, paper
-from deltaloco.analysis.runs import Run, RunSet
+from deltaloco.analysis.runs import Run, RunSet, describe_differences
 
 # Paper row order first; anything else after, alphabetically.
 _ORDER = ("MLP", "AME", "DELTA", "w/o Scout", "w/o Adapt. Patch", "Fixed Sampling")
@@ -88,6 +91,35 @@ def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float) ->
     )
 
 
+class _Notes:
+    """Numbered notes of one figure: the mixed-config differences of each line that has them."""
+
+    def __init__(self) -> None:
+        self.texts: list[str] = []
+
+    def label(self, encoder: str, runs: list[Run]) -> str:
+        """Legend label ``"<encoder> (n=<seeds>)"``, with `` [k]`` when the seeds are a mixed config."""
+        text = self.of(runs)
+        mark = f" [{self.texts.index(text) + 1}]" if text else ""
+        return f"{encoder} (n={len(runs)}){mark}"
+
+    def of(self, runs: list[Run]) -> str:
+        """The mixed-config description of ``runs`` ("" if they differ only in seed), numbered on first use."""
+        text = describe_differences(runs) or ""
+        if text and text not in self.texts:
+            self.texts.append(text)
+        return text
+
+    def draw(self, fig) -> None:
+        """Write the notes under the figure, keeping room for them below the axes."""
+        if not self.texts:
+            return
+        lines = [f"[{i}] {t}" for i, t in enumerate(self.texts, 1)]
+        frac = min(0.4, 0.045 * len(lines) + 0.02)
+        fig.get_layout_engine().set(rect=(0.0, frac, 1.0, 1.0 - frac))
+        fig.text(0.01, 0.01, "\n".join(lines), fontsize=5.5, va="bottom", ha="left", wrap=True)
+
+
 def _pyplot():
     import matplotlib
 
@@ -98,8 +130,6 @@ def _pyplot():
 
 
 def _save(plt, fig, path: Path) -> Path:
-    if fig.get_layout_engine() is None:
-        fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -111,13 +141,14 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for (map_tag, curriculum), by_enc in sorted(_group(runset).items()):
-        fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=150)
+        fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=150, layout="constrained")
+        notes = _Notes()
         drawn = 0
         for enc in sorted(by_enc, key=_order_key):
             st = curve_stats(by_enc[enc])
             if st.empty:
                 continue
-            _band(ax, st, _color(enc), f"{enc} (n={len(by_enc[enc])})", 0.0, 100.0)
+            _band(ax, st, _color(enc), notes.label(enc, by_enc[enc]), 0.0, 100.0)
             drawn += 1
         if not drawn:
             plt.close(fig)
@@ -129,13 +160,15 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         ax.set_title(f"Learning curves, map {map_tag}, curriculum {curriculum}")
         ax.legend(loc="lower right", fontsize="small")
         ax.grid(alpha=0.3)
+        notes.draw(fig)
         paths.append(_save(plt, fig, out_dir / f"learning_curves_{map_tag}_{curriculum}.png"))
     return paths
 
 
 def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     """Write ``training_curves_<map>_<curriculum>.png`` (one panel per :data:`TRAINING_PANELS` curve) and
-    the plotted numbers beside it as ``.csv`` (``encoder, curve, iteration, mean, std, n``) into
+    the plotted numbers beside it as ``.csv`` (``encoder, curve, iteration, mean, std, n, note``; ``note``
+    is the line's mixed-config description, empty when its seeds differ only in seed) into
     ``out_dir``; returns the paths. A group none of whose runs logged the curriculum is skipped."""
     plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -148,24 +181,29 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         if all(st.empty for per_enc in stats.values() for st in per_enc):
             continue
         fig, axes = plt.subplots(1, len(TRAINING_PANELS), figsize=(10.0, 3.8), dpi=150, layout="constrained")
+        notes = _Notes()
+        labels = {enc: notes.label(enc, by_enc[enc]) for enc in stats}
         for k, ((_, label, (lo, hi)), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
             for enc, per_enc in stats.items():
                 if not per_enc[k].empty:
-                    _band(ax, per_enc[k], _color(enc), f"{enc} (n={len(by_enc[enc])})", lo, hi)
+                    _band(ax, per_enc[k], _color(enc), labels[enc], lo, hi)
             ax.set_xlabel("iteration")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         axes[0].legend(loc="upper left", fontsize="small")
         fig.suptitle(f"Training curves (mean over terrains), map {map_tag}, curriculum {curriculum}")
+        notes.draw(fig)
         stem = out_dir / f"training_curves_{map_tag}_{curriculum}"
         paths.append(_save(plt, fig, stem.with_suffix(".png")))
         rows = [
-            st.assign(encoder=enc, curve=col)
+            st.assign(encoder=enc, curve=col, note=notes.of(by_enc[enc]))
             for enc, per_enc in stats.items()
             for (col, _, _), st in zip(TRAINING_PANELS, per_enc, strict=True)
             if not st.empty
         ]
-        table = pd.concat(rows, ignore_index=True)[["encoder", "curve", "iteration", "mean", "std", "n"]]
+        table = pd.concat(rows, ignore_index=True)[
+            ["encoder", "curve", "iteration", "mean", "std", "n", "note"]
+        ]
         table.to_csv(stem.with_suffix(".csv"), index=False, float_format="%.6g")
         paths.append(stem.with_suffix(".csv"))
     return paths
