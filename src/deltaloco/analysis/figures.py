@@ -169,7 +169,9 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     """Write ``training_curves_<map>_<curriculum>.png`` (one panel per :data:`TRAINING_PANELS` curve) and
     the plotted numbers beside it as ``.csv`` (``encoder, curve, iteration, mean, std, n, note``; ``note``
     is the line's mixed-config description, empty when its seeds differ only in seed) into
-    ``out_dir``; returns the paths. A group none of whose runs logged the curriculum is skipped."""
+    ``out_dir``; returns the paths. Where an encoder has several seeds each is also drawn as a thin line
+    (the mean is over the seeds present, so it jumps where one ends). A group none of whose runs logged
+    the curriculum is skipped."""
     plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -183,10 +185,16 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         fig, axes = plt.subplots(1, len(TRAINING_PANELS), figsize=(10.0, 3.8), dpi=150, layout="constrained")
         notes = _Notes()
         labels = {enc: notes.label(enc, by_enc[enc]) for enc in stats}
-        for k, ((_, label, (lo, hi)), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
+        for k, ((col, label, (lo, hi)), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
             for enc, per_enc in stats.items():
-                if not per_enc[k].empty:
-                    _band(ax, per_enc[k], _color(enc), labels[enc], lo, hi)
+                if per_enc[k].empty:
+                    continue
+                _band(ax, per_enc[k], _color(enc), labels[enc], lo, hi)
+                if len(by_enc[enc]) > 1:  # each seed thin, so a seed that ends early is seen as such
+                    for run in by_enc[enc]:
+                        c = compare.curves(run.metrics)
+                        ax.plot(c["iteration"], c[col], color=_color(enc), linewidth=0.5, alpha=0.4)
+            ax.ticklabel_format(axis="y", useOffset=False)
             ax.set_xlabel("iteration")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
