@@ -3,6 +3,7 @@ import math
 
 import pandas as pd
 import pytest
+import torch
 
 from deltaloco.config import compose
 from deltaloco.rl.logging import write_status
@@ -83,6 +84,29 @@ def test_two_iteration_training(tmp_path, encoder):
     assert sorted(p.name for p in (run_dir / "checkpoints").glob("*.pt")) == ["model_0.pt", "model_1.pt"]
     status = json.loads((run_dir / "status.json").read_text())
     assert status["state"] == "finished" and status["iteration"] == 1
+
+
+@needs_env
+@pytest.mark.slow
+def test_same_seed_trains_the_same_run_on_the_cpu(tmp_path):
+    """Two CPU runs of one config and seed log the same numbers (every column but the timings) and save
+    the same weights; another seed does not. (The 402-iteration flat-ground DELTA arm repeated at another
+    commit matched its first 213 iterations exactly: docs/training.md "Exploration".)"""
+    dirs = [
+        train(_smoke(tmp_path, "encoder=mlp", f"seed={seed}", f"train.run_name={name}"))
+        for name, seed in (("a", 0), ("b", 0), ("c", 1))
+    ]
+    frames = [pd.read_csv(d / "metrics.csv") for d in dirs]
+    timing = [c for c in frames[0].columns if c.startswith("time_") or c == "steps_per_s"]
+    a, b, c = (f.drop(columns=timing) for f in frames)
+    pd.testing.assert_frame_equal(a, b)
+    assert not a.equals(c)
+    ckpts = [torch.load(d / "checkpoints" / "model_1.pt", weights_only=False) for d in dirs]
+    for part in ("actor_state_dict", "critic_state_dict"):
+        w = [ck[part] for ck in ckpts]
+        assert w[0].keys() == w[1].keys()
+        assert all(torch.equal(w[0][k], w[1][k]) for k in w[0]), part
+        assert not all(torch.equal(w[0][k], w[2][k]) for k in w[0]), part
 
 
 @needs_env
