@@ -11,6 +11,7 @@
 #     (BENCH_MODES="physics step": env modes to bench; BENCH_ENCODERS=0: skip the encoder bench;
 #      PROFILE_ENCODER=1: profile DELTA's training step first and resume compiled if that is >= 1.3x faster)
 # Everything worth keeping is copied under $OUT (bench/ and run/).
+# The tree must fit beside a stack half in 64 MiB: bash tools/gpu/room.sh check (here, before the calls).
 # Before the session, here: python tools/gpu/aot_cache.py --cache /tmp/aot &&
 #   tar --exclude='*.cu' -C /tmp/aot -cJf .warp-aot/aot.tar.xz .   (~4 min on 2 cores, ~8 MB), and carry
 # .warp-aot with .gpu-b: it saves the ~55 s of kernel compilation a fresh GPU machine spends otherwise.
