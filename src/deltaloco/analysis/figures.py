@@ -176,9 +176,12 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for (map_tag, curriculum), by_enc in sorted(_group(runset).items()):
+        per_run = {
+            enc: [compare.curves(r.metrics) for r in by_enc[enc]] for enc in sorted(by_enc, key=_order_key)
+        }
         stats = {
-            enc: [training_stats(by_enc[enc], col) for col, _, _ in TRAINING_PANELS]
-            for enc in sorted(by_enc, key=_order_key)
+            enc: [_seed_stats(curves, col) for col, _, _ in TRAINING_PANELS]
+            for enc, curves in per_run.items()
         }
         if all(st.empty for per_enc in stats.values() for st in per_enc):
             continue
@@ -190,9 +193,8 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
                 if per_enc[k].empty:
                     continue
                 _band(ax, per_enc[k], _color(enc), labels[enc], lo, hi)
-                if len(by_enc[enc]) > 1:  # each seed thin, so a seed that ends early is seen as such
-                    for run in by_enc[enc]:
-                        c = compare.curves(run.metrics)
+                if len(per_run[enc]) > 1:  # each seed thin, so a seed that ends early is seen as such
+                    for c in per_run[enc]:
                         ax.plot(c["iteration"], c[col], color=_color(enc), linewidth=0.5, alpha=0.4)
             ax.ticklabel_format(axis="y", useOffset=False)
             ax.set_xlabel("iteration")
