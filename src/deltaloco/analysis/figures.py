@@ -95,20 +95,17 @@ class _Notes:
     """Numbered notes of one figure: the mixed-config differences of each line that has them."""
 
     def __init__(self) -> None:
-        self.texts: list[str] = []
+        self.texts: list[str] = []  # numbered from 1, in the order the lines are labelled
+        self.note: dict[str, str] = {}  # encoder -> its seeds' mixed-config description, "" if none
 
     def label(self, encoder: str, runs: list[Run]) -> str:
-        """Legend label ``"<encoder> (n=<seeds>)"``, with `` [k]`` when the seeds are a mixed config."""
-        text = self.of(runs)
-        mark = f" [{self.texts.index(text) + 1}]" if text else ""
-        return f"{encoder} (n={len(runs)}){mark}"
-
-    def of(self, runs: list[Run]) -> str:
-        """The mixed-config description of ``runs`` ("" if they differ only in seed), numbered on first use."""
-        text = describe_differences(runs) or ""
+        """Legend label ``"<encoder> (n=<seeds>)"``, with `` [k]`` when the seeds are a mixed config
+        (whose description is then numbered and kept in :attr:`note`)."""
+        text = self.note[encoder] = describe_differences(runs) or ""
         if text and text not in self.texts:
             self.texts.append(text)
-        return text
+        mark = f" [{self.texts.index(text) + 1}]" if text else ""
+        return f"{encoder} (n={len(runs)}){mark}"
 
     def draw(self, fig) -> None:
         """Write the notes under the figure, keeping room for them below the axes."""
@@ -206,7 +203,7 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         stem = out_dir / f"training_curves_{map_tag}_{curriculum}"
         paths.append(_save(plt, fig, stem.with_suffix(".png")))
         rows = [
-            st.assign(encoder=enc, curve=col, note=notes.of(by_enc[enc]))
+            st.assign(encoder=enc, curve=col, note=notes.note[enc])
             for enc, per_enc in stats.items()
             for (col, _, _), st in zip(TRAINING_PANELS, per_enc, strict=True)
             if not st.empty
