@@ -70,8 +70,13 @@ def test_cli_writes_png_and_tables_and_refuses_bad_input(tmp_path, capsys):
         ["std3", 3],
     ]
     assert table["mean_stage"].tolist() == pytest.approx([1.0, 1.0, 1.1, 1.4])
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        compare.main([str(a), str(tmp_path / "missing"), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert "no metrics.csv in" in err and "missing" in err and str(a) + "," not in err
     with pytest.raises(FileNotFoundError, match="no metrics.csv"):
-        compare.main([str(tmp_path / "missing"), "--out", str(out)])
+        compare.load(tmp_path / "missing")
     with pytest.raises(SystemExit):
         compare.main([str(a), str(b), "--label", "x", "--out", str(out)])
     with pytest.raises(ValueError, match="valid"):

@@ -114,7 +114,9 @@ def plot(runs: dict[str, pd.DataFrame], out: Path, *, x: str = "iteration", smoo
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m deltaloco.analysis.compare", description=__doc__.split("\n")[0]
+    )
     p.add_argument("runs", nargs="+", type=Path, help="run directories (or results dirs with metrics.csv)")
     p.add_argument("--label", action="append", default=None, help="one per run (default: directory names)")
     p.add_argument("--out", type=Path, required=True, help="PNG to write (a .md and .csv go beside it)")
@@ -127,6 +129,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"{len(labels)} --label for {len(args.runs)} runs: give one per run or none")
     if len(set(labels)) != len(labels):
         p.error(f"labels must differ, got {labels}")
+    missing = [str(run) for run in args.runs if not (run / "metrics.csv").is_file()]
+    if missing:
+        p.error(f"no metrics.csv in {', '.join(missing)} (give run directories or published results dirs)")
     runs = {label: load(run) for label, run in zip(labels, args.runs)}
     png = plot(runs, args.out, x=args.x, smooth=args.smooth)
     table = window_table(runs, args.window)

@@ -251,7 +251,9 @@ def render(report: dict[str, Any]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m deltaloco.analysis.gradients", description=__doc__.split("\n")[0]
+    )
     add_checkpoint_args(p, out_help="write the report to this new JSON file")
     p.add_argument(
         "--lr",
