@@ -129,10 +129,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"{len(labels)} --label for {len(args.runs)} runs: give one per run or none")
     if len(set(labels)) != len(labels):
         p.error(f"labels must differ, got {labels}")
-    missing = [str(run) for run in args.runs if not (run / "metrics.csv").is_file()]
-    if missing:
-        p.error(f"no metrics.csv in {', '.join(missing)} (give run directories or published results dirs)")
-    runs = {label: load(run) for label, run in zip(labels, args.runs)}
+    try:
+        runs = {label: load(run) for label, run in zip(labels, args.runs)}
+    except FileNotFoundError as e:  # load's message names the run: a usage error, not a traceback
+        p.error(str(e))
     png = plot(runs, args.out, x=args.x, smooth=args.smooth)
     table = window_table(runs, args.window)
     table.to_csv(args.out.with_suffix(".csv"), index=False)
