@@ -1,11 +1,13 @@
 import json
 import math
+import subprocess
+import sys
 
 import pandas as pd
 import pytest
 import torch
 
-from deltaloco.config import compose
+from deltaloco.config import UsageError, compose
 from deltaloco.rl.logging import write_status
 from deltaloco.train import rsl_rl_config, run_name, train, unique_run_dir
 
@@ -32,12 +34,33 @@ def test_rsl_rl_config_is_a_plain_private_copy():
 
 def test_finished_run_is_never_resumed(tmp_path):
     cfg = compose([f"resume={tmp_path}"])
-    with pytest.raises(FileNotFoundError, match="not a run directory"):
+    with pytest.raises(UsageError, match="not a run directory"):
         train(cfg)
     (tmp_path / "config.yaml").write_text("seed: 0\n")
-    write_status(tmp_path / "status.json", {"state": "finished"})
-    with pytest.raises(ValueError, match="finished"):
+    write_status(tmp_path / "status.json", {"state": "interrupted"})
+    with pytest.raises(UsageError, match="no checkpoints/model_<it>.pt in .*never checkpointed"):
         train(cfg)
+    write_status(tmp_path / "status.json", {"state": "finished"})
+    with pytest.raises(UsageError, match="finished"):
+        train(cfg)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml", "status.json"]
+
+
+def test_cli_prints_a_usage_error_without_traceback(tmp_path):
+    """A single run's bad value is one line on stderr and exit status 2 (a sweep job's goes to Hydra)."""
+    missing = tmp_path / "nothing-here"
+    done = subprocess.run(
+        [sys.executable, "-m", "deltaloco.train", f"resume={missing}", f"hydra.run.dir={tmp_path / 'hydra'}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"python -m deltaloco.train: error: resume={missing}: not a run directory (no config.yaml)"
+    )
+    assert not missing.exists()
 
 
 def _env_ready() -> bool:

@@ -11,6 +11,12 @@ from omegaconf import DictConfig, OmegaConf
 _REPO_CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
+class UsageError(ValueError):
+    """A value given on the command line (or in a composed config) that cannot be used; the message
+    names it and what is valid. A single ``python -m deltaloco.train`` run prints it as
+    ``python -m deltaloco.train: error: <message>`` and exits with status 2, without a traceback."""
+
+
 def conf_dir() -> Path:
     """Absolute path of the ``conf/`` tree (repository root; the package is installed editable)."""
     if not (_REPO_CONF / "config.yaml").is_file():
@@ -54,6 +60,37 @@ def resolve_device(device: str) -> str:
     import torch
 
     return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def usable_device(device: str, *, cuda_devices: int | None = None) -> str:
+    """:func:`resolve_device`, checked: a torch device of kind cpu or cuda that this machine has.
+
+    Args:
+        device: ``cfg.device`` (``auto``, ``cpu``, ``cuda``, ``cuda:<i>``).
+        cuda_devices: visible CUDA devices (default ``torch.cuda.device_count()``).
+
+    Raises:
+        UsageError: not a torch device, another kind (``mps``...), or cuda without a visible CUDA device.
+    """
+    import torch
+
+    resolved = resolve_device(device)
+    valid = "valid: auto, cpu, cuda, cuda:<i>"
+    try:
+        kind = torch.device(resolved).type
+    except RuntimeError:
+        raise UsageError(f"device={device!r} is not a torch device; {valid}") from None
+    if kind not in ("cpu", "cuda"):
+        raise UsageError(f"device={device!r}: deltaloco trains on cpu or cuda; {valid}")
+    count = torch.cuda.device_count() if cuda_devices is None else cuda_devices
+    if kind == "cuda" and count == 0:
+        raise UsageError(f"device={device!r} but no CUDA device is visible; valid here: auto, cpu")
+    index = torch.device(resolved).index
+    if kind == "cuda" and index is not None and index >= count:
+        raise UsageError(
+            f"device={device!r} but {count} CUDA device(s) are visible; valid: cuda:0..cuda:{count - 1}"
+        )
+    return resolved
 
 
 def under(key: str, prefixes: Sequence[str]) -> bool:

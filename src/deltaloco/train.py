@@ -23,6 +23,7 @@ import os
 import random
 import shutil
 import socket
+import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ import hydra.utils
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.config import INVOCATION_KEYS, conf_dir, flatten, resolve_device, under
+from deltaloco.config import INVOCATION_KEYS, UsageError, conf_dir, flatten, under, usable_device
 from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.provenance import device_name, git_commit
 from deltaloco.rl.logging import MetricsTable, read_status, record_segment, write_status
@@ -56,7 +57,7 @@ MATMUL_PRECISIONS = ("highest", "high", "medium")
 def set_matmul_precision(value: str) -> None:
     """``torch.set_float32_matmul_precision(value)``; ``ValueError`` lists the valid values."""
     if value not in MATMUL_PRECISIONS:
-        raise ValueError(f"unknown train.matmul_precision {value!r}; valid values: {list(MATMUL_PRECISIONS)}")
+        raise UsageError(f"unknown train.matmul_precision {value!r}; valid values: {list(MATMUL_PRECISIONS)}")
     torch.set_float32_matmul_precision(value)
 
 
@@ -81,7 +82,7 @@ def unique_run_dir(root: Path, name: str) -> Path:
     return path
 
 
-class RunConflict(ValueError):
+class RunConflict(UsageError):
     """``train.if_exists=skip_or_resume`` found a directory it must not touch (another experiment's run,
     a run alive in another process, or not a run directory at all)."""
 
@@ -142,7 +143,7 @@ def plan_run(cfg: DictConfig, choices: Mapping[str, str] | None = None) -> RunPl
     """
     mode = str(cfg.train.get("if_exists") or "new")
     if mode not in IF_EXISTS:
-        raise ValueError(f"train.if_exists={mode!r}; valid: {', '.join(IF_EXISTS)}")
+        raise UsageError(f"train.if_exists={mode!r}; valid: {', '.join(IF_EXISTS)}")
     root = Path(str(cfg.train.runs_dir)).resolve()
     name = run_name(cfg, choices)
     if mode == "new":
@@ -195,7 +196,7 @@ class DistEnv:
 
 
 def learner_device(device: str, dist: DistEnv, *, cuda_devices: int | None = None) -> str:
-    """The torch device of this process: ``resolve_device(device)`` in one process; under torchrun
+    """The torch device of this process: ``usable_device(device)`` in one process; under torchrun
     ``cuda:<LOCAL_RANK>``, because rsl-rl 5.5.1 joins the process group with the nccl backend only and
     requires exactly that device (so multi-process training on the CPU is not possible).
 
@@ -205,7 +206,7 @@ def learner_device(device: str, dist: DistEnv, *, cuda_devices: int | None = Non
         cuda_devices: visible CUDA devices (default ``torch.cuda.device_count()``).
     """
     if dist.world_size <= 1:
-        return resolve_device(device)
+        return usable_device(device, cuda_devices=cuda_devices)
     count = torch.cuda.device_count() if cuda_devices is None else cuda_devices
     want = f"cuda:{dist.local_rank}"
     if count == 0:
@@ -215,7 +216,7 @@ def learner_device(device: str, dist: DistEnv, *, cuda_devices: int | None = Non
             "process (without torchrun)."
         )
     if device not in ("auto", "cuda", want):
-        raise ValueError(
+        raise UsageError(
             f"device={device!r} under torchrun (LOCAL_RANK={dist.local_rank}); valid: auto, cuda or {want} "
             "(each rank trains on its own cuda:<LOCAL_RANK>)"
         )
@@ -261,10 +262,15 @@ def build_evaluator(cfg: DictConfig, env: Any, device: str):  # noqa: ANN201
 def _resume_plan(resume: str) -> tuple[RunPlan, DictConfig]:
     run_dir = Path(resume).resolve()
     if not (run_dir / "config.yaml").is_file():
-        raise FileNotFoundError(f"resume={resume}: not a run directory (no config.yaml)")
+        raise UsageError(f"resume={resume}: not a run directory (no config.yaml)")
     if read_status(run_dir / "status.json").get("state") == "finished":
-        raise ValueError(f"resume={resume}: the run is finished and is never overwritten; start a new run")
-    checkpoint, it = latest_checkpoint(run_dir)
+        raise UsageError(f"resume={resume}: the run is finished and is never overwritten; start a new run")
+    try:
+        checkpoint, it = latest_checkpoint(run_dir)
+    except FileNotFoundError as err:
+        raise UsageError(
+            f"resume={resume}: {err}; it never checkpointed, so start it again as a new run"
+        ) from None
     return RunPlan("resume", run_dir, "resume=", checkpoint, it), OmegaConf.load(run_dir / "config.yaml")  # type: ignore[return-value]
 
 
@@ -305,7 +311,7 @@ def train(
     max_wall_s = cfg.train.get("max_wall_s")
     compile_mode = cfg.train.get("compile")
     if compile_mode is not None and compile_mode not in COMPILE_MODES:
-        raise ValueError(f"unknown train.compile {compile_mode!r}; valid values: null, {list(COMPILE_MODES)}")
+        raise UsageError(f"unknown train.compile {compile_mode!r}; valid values: null, {list(COMPILE_MODES)}")
     cuda_graph = cfg.env.get("cuda_graph") if "env" in cfg else None
     resume = cfg.get("resume")
     if resume:
@@ -454,9 +460,16 @@ def _learn(
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
     hc = HydraConfig.get()
-    train(cfg, choices=dict(hc.runtime.choices), hydra_output=Path(hc.runtime.output_dir))
+    try:
+        train(cfg, choices=dict(hc.runtime.choices), hydra_output=Path(hc.runtime.output_dir))
+    except UsageError as err:
+        if hc.mode == RunMode.MULTIRUN:
+            raise  # Hydra reports the failed job and the sweep's other jobs still run
+        print(f"python -m deltaloco.train: error: {err}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import socket
 import pytest
 from omegaconf import OmegaConf
 
-from deltaloco.config import compose
+from deltaloco.config import UsageError, compose
 from deltaloco.rl.logging import write_status
 from deltaloco.train import DistEnv, RunConflict, config_diff, learner_device, train
 from deltaloco.train import plan_run as _plan_run
@@ -101,6 +101,22 @@ def test_learner_device_under_torchrun():
         learner_device("auto", two, cuda_devices=1)
     with pytest.raises(RuntimeError, match="needs CUDA.*nccl"):
         learner_device("cpu", two, cuda_devices=0)
+
+
+def test_single_process_device_is_checked():
+    one = DistEnv()
+    assert learner_device("cuda:1", one, cuda_devices=2) == "cuda:1"
+    assert learner_device("cpu", one, cuda_devices=0) == "cpu"
+    for device, message in {
+        "gpu": "'gpu' is not a torch device; valid: auto, cpu, cuda, cuda:<i>",
+        "mps": "trains on cpu or cuda; valid: auto, cpu, cuda",
+    }.items():
+        with pytest.raises(UsageError, match=message):
+            learner_device(device, one, cuda_devices=1)
+    with pytest.raises(UsageError, match="no CUDA device is visible; valid here: auto, cpu"):
+        learner_device("cuda", one, cuda_devices=0)
+    with pytest.raises(UsageError, match=r"2 CUDA device\(s\) are visible; valid: cuda:0..cuda:1"):
+        learner_device("cuda:2", one, cuda_devices=2)
 
 
 def test_multi_process_on_the_cpu_fails_clearly_before_writing(tmp_path, monkeypatch):
