@@ -230,7 +230,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 0
     except (FileNotFoundError, ValueError) as e:
-        print(f"deltaloco.evaluate: error: {e}", file=sys.stderr)
+        print(f"python -m deltaloco.evaluate: error: {e}", file=sys.stderr)
         return 2
 
 

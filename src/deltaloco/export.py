@@ -269,7 +269,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     try:
         source = resolve_source(args.source)
     except FileNotFoundError as err:
-        raise SystemExit(f"[deltaloco.export] {err}") from None
+        ap.exit(2, f"{ap.prog}: error: {err}\n")
     out = Path(args.out) if args.out else source.run_dir / "export"
     existing = out.exists() and all((out / f).is_file() for f in FILES)
     if args.latency and existing and not (args.force or args.stamp):
@@ -279,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         try:
             result = export_policy(args.source, out=out, opset=args.opset, force=args.force, stamp=args.stamp)
         except (FileExistsError, ValueError) as err:
-            raise SystemExit(f"[deltaloco.export] {err}") from None
+            ap.exit(2, f"{ap.prog}: error: {err}\n")
         export_dir = result.out_dir
         print(f"[deltaloco.export] {source.checkpoint} -> {export_dir}")
         for name in FILES:

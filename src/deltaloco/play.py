@@ -243,7 +243,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             width=args.width,
         )
     except (ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"[deltaloco.play] {err}") from None
+        ap.exit(2, f"{ap.prog}: error: {err}\n")
     print(f"[deltaloco.play] {result.frames} frames at {result.fps} fps -> {result.video}")
     print(f"[deltaloco.play] contact sheet -> {result.sheet}")
     print(f"[deltaloco.play] resets per env {result.resets}, forward travel [m] {result.forward_travel}")

@@ -114,12 +114,12 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
         if args.format != "json" or args.figures:
             check_out_dir(args.out, runset)
     except (FileNotFoundError, ValueError) as e:
-        print(f"deltaloco.tables: error: {e}", file=sys.stderr)
+        print(f"{parser.prog}: error: {e}", file=sys.stderr)
         return 2
     tables = build_all(runset, flops_fn=flops_fn)
     mixed = sorted({n for t in tables for n in t.footnotes if n.startswith(MIXED_PREFIX)})
     for text in mixed:
-        print(f"deltaloco.tables: warning: a cell {text}", file=sys.stderr)
+        print(f"{parser.prog}: warning: a cell {text}", file=sys.stderr)
 
     figures: list[Path] = []
     if args.figures:

@@ -102,9 +102,10 @@ def add_checkpoint_args(parser: argparse.ArgumentParser, *, out_help: str) -> No
     )
 
 
-def existing_output(out: Path | None) -> bool:
-    """True (with the error printed) when ``out`` exists: a diagnostic's output is never overwritten."""
+def existing_output(out: Path | None, prog: str) -> bool:
+    """True (with ``<prog>: error: ...`` printed) when ``out`` exists: a diagnostic's output is never
+    overwritten."""
     if out is not None and out.exists():
-        print(f"error: {out} exists; it is never overwritten: choose a new path", file=sys.stderr)
+        print(f"{prog}: error: {out} exists; it is never overwritten: choose a new path", file=sys.stderr)
         return True
     return False

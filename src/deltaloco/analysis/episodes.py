@@ -149,7 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=450, help="policy steps to roll out (default 450)")
     p.add_argument("--deterministic", action="store_true", help="the action mean instead of samples")
     args = p.parse_args(argv)
-    if existing_output(args.out):
+    if existing_output(args.out, p.prog):
         return 2
     try:
         df, meta = record(
@@ -163,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             overrides=args.overrides,
         )
     except (FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
     policy = "action mean" if meta["deterministic"] else "sampled actions"
     print(

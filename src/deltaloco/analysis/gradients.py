@@ -263,7 +263,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="learning rates to measure one step's KL at, besides the checkpoint's",
     )
     args = p.parse_args(argv)
-    if existing_output(args.out):
+    if existing_output(args.out, p.prog):
         return 2
     try:
         report = analyse(
@@ -276,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             learning_rates=args.lr,
         )
     except (FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
     print(render(report))
     if args.out is not None:

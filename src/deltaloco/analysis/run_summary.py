@@ -153,10 +153,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     run_dir: Path = args.run_dir
     if not (run_dir / "metrics.csv").is_file():
-        print(f"run_summary: {run_dir} is not a run directory (no metrics.csv)", file=sys.stderr)
+        print(f"{ap.prog}: error: {run_dir} is not a run directory (no metrics.csv)", file=sys.stderr)
         return 2
     if (args.out / "summary.json").exists() and not args.force:
-        print(f"run_summary: {args.out}/summary.json exists; pass --force to replace it", file=sys.stderr)
+        print(
+            f"{ap.prog}: error: {args.out}/summary.json exists; pass --force to replace it", file=sys.stderr
+        )
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     summary = summarise(run_dir)
