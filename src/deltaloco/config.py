@@ -77,16 +77,16 @@ def usable_device(device: str, *, cuda_devices: int | None = None) -> str:
     resolved = resolve_device(device)
     valid = "valid: auto, cpu, cuda, cuda:<i>"
     try:
-        kind = torch.device(resolved).type
+        parsed = torch.device(resolved)
     except RuntimeError:
         raise UsageError(f"device={device!r} is not a torch device; {valid}") from None
+    kind = parsed.type
     if kind not in ("cpu", "cuda"):
         raise UsageError(f"device={device!r}: deltaloco trains on cpu or cuda; {valid}")
     count = torch.cuda.device_count() if cuda_devices is None else cuda_devices
     if kind == "cuda" and count == 0:
         raise UsageError(f"device={device!r} but no CUDA device is visible; valid here: auto, cpu")
-    index = torch.device(resolved).index
-    if kind == "cuda" and index is not None and index >= count:
+    if kind == "cuda" and parsed.index is not None and parsed.index >= count:
         raise UsageError(
             f"device={device!r} but {count} CUDA device(s) are visible; valid: cuda:0..cuda:{count - 1}"
         )
