@@ -4,8 +4,12 @@
 from __future__ import annotations
 
 import importlib
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
+import torch
 
 TOOLS = {
     "deltaloco.evaluate": lambda missing: [missing],
@@ -35,3 +39,11 @@ def test_missing_run_is_a_usage_error(module, tmp_path, capsys):
     assert f"python -m {module}: error: " in err and missing in err
     assert "Traceback" not in err
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the CPU-only answer of a GPU-only tool")
+def test_gpu_profiler_on_a_cpu_says_it_needs_cuda():
+    script = Path(__file__).parents[1] / "tools" / "gpu" / "profile_encoder.py"
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert "needs a CUDA device" in done.stderr and "Traceback" not in done.stderr

@@ -43,6 +43,10 @@ def main() -> None:
     parser.add_argument("--iters", type=int, default=10)
     parser.add_argument("--compile", action="store_true")
     args = parser.parse_args()
+    if not torch.cuda.is_available():
+        parser.error(
+            "needs a CUDA device (this profiles the GPU's training step); on the CPU use python -m cProfile"
+        )
     spec = parse_map(args.map)
     torch.manual_seed(0)
     encoder = build_encoder(args.encoder, spec).cuda()
