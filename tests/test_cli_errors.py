@@ -1,5 +1,6 @@
 """Every command-line tool answers a run directory that does not exist the same way: one line
-``python -m <module>: error: <message naming the path>`` on stderr and exit status 2, no traceback."""
+``python -m <module>: error: <message naming the path>`` on stderr and exit status 2, no traceback.
+A GPU-only tool run without CUDA answers the same way (exit status 2, no traceback)."""
 
 from __future__ import annotations
 
