@@ -81,3 +81,43 @@ def test_cli_writes_png_and_tables_and_refuses_bad_input(tmp_path, capsys):
         compare.main([str(a), str(b), "--label", "x", "--out", str(out)])
     with pytest.raises(ValueError, match="valid"):
         compare.plot({"a": compare.load(a)}, out, x="wall_time")
+
+
+def test_at_compares_runs_and_arms_over_a_span_hand_checked(tmp_path, capsys):
+    stages = {"d0": 1.0, "d1": 1.2, "m0": 2.0, "m1": 2.4}
+    dirs = [
+        _metrics(tmp_path, n, _rows(10, lambda i, s=s: s + (0.5 if i >= 5 else 0.0)))
+        for n, s in stages.items()
+    ]
+    out = tmp_path / "cmp" / "arms.png"
+    argv = [str(d) for d in dirs] + ["--out", str(out), "--at", "5:10"]
+    argv += ["--arm", "DELTA", "--arm", "DELTA", "--arm", "MLP", "--arm", "MLP"]
+    assert compare.main(argv) == 0
+    per_run = pd.read_csv(tmp_path / "cmp" / "arms_at_5-10.csv")
+    assert per_run["arm"].tolist() == ["DELTA", "DELTA", "MLP", "MLP"]
+    assert per_run["mean_stage"].tolist() == pytest.approx([1.5, 1.7, 2.5, 2.9])  # only iterations 5..9
+    assert per_run["episode_length"].tolist() == pytest.approx([70.0] * 4)
+    md = (tmp_path / "cmp" / "arms_at_5-10.md").read_text()
+    assert "Iterations 5..9" in md
+    assert "| DELTA | 2 | 1.600 ± 0.141 |" in md and "| MLP | 2 | 2.700 ± 0.283 |" in md
+    # Welch: -1.1 / sqrt(0.02/2 + 0.08/2) = -4.92, df = 0.05^2 / ((0.01^2 + 0.04^2) / 1) = 1.47
+    assert "| welch t (DELTA - MLP) |  | -4.92 |" in md and "| welch df |  | 1.5 |" in md
+    assert "welch p" in capsys.readouterr().out
+
+
+def test_at_refuses_a_span_a_run_did_not_log_and_bad_spans(tmp_path, capsys):
+    a = _metrics(tmp_path, "a", _rows(10, lambda i: 1.0))
+    short = _metrics(tmp_path, "short", _rows(6, lambda i: 1.0))
+    out = tmp_path / "arms.png"
+    for at, msg in (
+        ("5:10", "'short' logged 1 of the 5 iterations 5..9"),
+        ("9:3", "START < END"),
+        ("x", "START:END"),
+    ):
+        with pytest.raises(SystemExit):
+            compare.main([str(a), str(short), "--out", str(out), "--at", at])
+        assert msg in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        compare.main([str(a), str(short), "--out", str(out), "--at", "0:5", "--arm", "x"])
+    assert "1 --arm for 2 runs" in capsys.readouterr().err
+    assert not (tmp_path / "arms_at_5-10.md").exists()

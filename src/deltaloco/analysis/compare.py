@@ -1,7 +1,7 @@
 """Overlay the learning curves of several runs (an experiment's arms) in one PNG and one table.
 
     python -m deltaloco.analysis.compare RUN [RUN ...] [--label NAME ...] --out compare.png
-        [--x iteration|env_steps] [--smooth 10] [--window 50]
+        [--x iteration|env_steps] [--smooth 10] [--window 50] [--at START:END [--arm ARM ...]]
 
 A RUN is a run directory or a published results directory (anything holding ``metrics.csv``). Per run
 and iteration the curves are: the curriculum's mean stage, the mean over terrains of the success EMA and
@@ -10,6 +10,11 @@ base/thigh-contact failure rate (failures per env step). ``--smooth`` is a trail
 many iterations (plotting only). The table beside the PNG (``<out>.md`` and ``<out>.csv``) gives every
 curve's unsmoothed mean over consecutive ``--window``-iteration windows, so that arms are compared at the
 same iterations.
+
+``--at START:END`` compares the runs over iterations ``START <= iteration < END`` (every run must have
+logged all of them): ``<out>_at_START-END.md``/``.csv`` give each run's mean of every curve there, then
+per arm (``--arm``, one per run, e.g. the encoder; default: one arm per run) the mean ± sample std over its
+runs (seeds), and with exactly two arms Welch's t, its degrees of freedom and the two-sided p per curve.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
+
+from deltaloco.analysis.aggregate import seed_stats, welch
 
 CURVES = {
     "mean_stage": "curriculum stage (mean over terrains)",
@@ -85,6 +92,58 @@ def to_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def parse_span(text: str) -> tuple[int, int]:
+    """``"START:END"`` -> ``(START, END)`` with ``0 <= START < END`` (iterations, END exclusive)."""
+    try:
+        start, end = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--at takes START:END (iterations, END exclusive), got {text!r}") from None
+    if not 0 <= start < end:
+        raise ValueError(f"--at needs 0 <= START < END, got {start}:{end}")
+    return start, end
+
+
+def span_means(runs: dict[str, pd.DataFrame], start: int, end: int) -> pd.DataFrame:
+    """Rows ``run``: each curve's mean over iterations ``[start, end)``; a run that did not log every one
+    of them is an error naming the run and the iterations it has."""
+    rows = []
+    for label, df in runs.items():
+        part = df[(df["iteration"] >= start) & (df["iteration"] < end)]
+        if part["iteration"].nunique() != end - start:
+            have = f"{int(df['iteration'].min())}..{int(df['iteration'].max())}" if len(df) else "none"
+            raise ValueError(
+                f"run {label!r} logged {part['iteration'].nunique()} of the {end - start} iterations "
+                f"{start}..{end - 1} (it has iterations {have}): choose a span every run covers"
+            )
+        rows.append({"run": label, **part[list(CURVES)].mean().to_dict()})
+    return pd.DataFrame(rows)
+
+
+def arm_table(means: pd.DataFrame, arms: Sequence[str]) -> pd.DataFrame:
+    """Rows per arm (first-seen order) then, with exactly two arms, ``welch t``/``welch df``/``welch p``:
+    columns ``n`` and, per curve, ``mean ± std`` over the arm's runs (std with ddof=1, "—" for n=1)."""
+    if len(arms) != len(means):
+        raise ValueError(f"{len(arms)} arms for {len(means)} runs: give one per run")
+    by_arm = {a: means[[x == a for x in arms]] for a in dict.fromkeys(arms)}
+    rows = []
+    for arm, part in by_arm.items():
+        row = {"arm": arm, "n": str(len(part))}
+        for key in CURVES:
+            st = seed_stats(part[key])
+            row[key] = "—" if st.n == 0 else f"{st.mean:.3f}" + ("" if st.n < 2 else f" ± {st.std:.3f}")
+        rows.append(row)
+    if len(by_arm) == 2:
+        (na, a), (nb, b) = by_arm.items()
+        tests = {key: welch(a[key], b[key]) for key in CURVES}
+        for field, fmt in (("t", "{:.2f}"), ("df", "{:.1f}"), ("p", "{:.3f}")):
+            row = {"arm": f"welch {field} ({na} - {nb})" if field == "t" else f"welch {field}", "n": ""}
+            for key, w in tests.items():
+                v = getattr(w, field)
+                row[key] = "—" if v != v else fmt.format(v)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def plot(runs: dict[str, pd.DataFrame], out: Path, *, x: str = "iteration", smooth: int = 1) -> Path:
     """One panel per curve, one line per run; writes ``out`` (PNG)."""
     import matplotlib
@@ -123,8 +182,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--x", choices=X_AXES, default="iteration")
     p.add_argument("--smooth", type=int, default=10)
     p.add_argument("--window", type=int, default=50)
+    p.add_argument("--at", default=None, help="START:END: compare runs and arms over these iterations")
+    p.add_argument("--arm", action="append", default=None, help="with --at: one per run (default: its label)")
     args = p.parse_args(argv)
     labels = args.label or [r.name for r in args.runs]
+    arms = args.arm or labels
+    if len(arms) != len(args.runs):
+        p.error(f"{len(arms)} --arm for {len(args.runs)} runs: give one per run or none")
+    try:
+        span = parse_span(args.at) if args.at is not None else None
+    except ValueError as e:
+        p.error(str(e))
     if len(labels) != len(args.runs):
         p.error(f"{len(labels)} --label for {len(args.runs)} runs: give one per run or none")
     if len(set(labels)) != len(labels):
@@ -138,6 +206,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     table.to_csv(args.out.with_suffix(".csv"), index=False)
     args.out.with_suffix(".md").write_text(to_markdown(table))
     print(f"compare: wrote {png}, {args.out.with_suffix('.md')}, {args.out.with_suffix('.csv')}")
+    if span is not None:
+        try:
+            means = span_means(runs, *span)
+        except ValueError as e:
+            p.error(str(e))
+        stem = args.out.with_name(f"{args.out.stem}_at_{span[0]}-{span[1]}")
+        means.insert(1, "arm", arms)
+        means.to_csv(stem.with_suffix(".csv"), index=False)
+        arms_md = to_markdown(arm_table(means.drop(columns="arm"), arms))
+        head = f"Iterations {span[0]}..{span[1] - 1}: mean per run, then mean ± std over each arm's runs.\n\n"
+        stem.with_suffix(".md").write_text(head + to_markdown(means) + "\n" + arms_md)
+        print(arms_md, end="")
+        print(f"compare: wrote {stem.with_suffix('.md')}, {stem.with_suffix('.csv')}")
     return 0
 
 
