@@ -76,8 +76,13 @@ def window_table(runs: dict[str, pd.DataFrame], window: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def fmt(v: float) -> str:
+    """3 decimals, or 3 significant digits below 0.01 (failure rates per env step are ~1e-3)."""
+    return f"{v:.3g}" if 0 < abs(v) < 0.01 else f"{v:.3f}"
+
+
 def to_markdown(table: pd.DataFrame) -> str:
-    """A pipe table of :func:`window_table` (3 decimals; a curve the run did not log shows "—")."""
+    """A pipe table of :func:`window_table` (:func:`fmt`; a curve the run did not log shows "—")."""
     head = "| " + " | ".join(table.columns) + " |"
     rule = "| " + " | ".join("---" for _ in table.columns) + " |"
     lines = [head, rule]
@@ -85,7 +90,7 @@ def to_markdown(table: pd.DataFrame) -> str:
         cells = []
         for v in row:
             if isinstance(v, float):
-                cells.append("—" if v != v else f"{v:.3f}")
+                cells.append("—" if v != v else fmt(v))
             else:
                 cells.append(str(v))
         lines.append("| " + " | ".join(cells) + " |")
@@ -130,16 +135,16 @@ def arm_table(means: pd.DataFrame, arms: Sequence[str]) -> pd.DataFrame:
         row = {"arm": arm, "n": str(len(part))}
         for key in CURVES:
             st = seed_stats(part[key])
-            row[key] = "—" if st.n == 0 else f"{st.mean:.3f}" + ("" if st.n < 2 else f" ± {st.std:.3f}")
+            row[key] = "—" if st.n == 0 else fmt(st.mean) + ("" if st.n < 2 else f" ± {fmt(st.std)}")
         rows.append(row)
     if len(by_arm) == 2:
         (na, a), (nb, b) = by_arm.items()
         tests = {key: welch(a[key], b[key]) for key in CURVES}
-        for field, fmt in (("t", "{:.2f}"), ("df", "{:.1f}"), ("p", "{:.3f}")):
+        for field, spec in (("t", "{:.2f}"), ("df", "{:.1f}"), ("p", "{:.3f}")):
             row = {"arm": f"welch {field} ({na} - {nb})" if field == "t" else f"welch {field}", "n": ""}
             for key, w in tests.items():
                 v = getattr(w, field)
-                row[key] = "—" if v != v else fmt.format(v)
+                row[key] = "—" if v != v else spec.format(v)
             rows.append(row)
     return pd.DataFrame(rows)
 
