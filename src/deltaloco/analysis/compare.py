@@ -108,11 +108,13 @@ def parse_span(text: str) -> tuple[int, int]:
     return start, end
 
 
-def span_means(runs: dict[str, pd.DataFrame], start: int, end: int) -> pd.DataFrame:
-    """Rows ``run``: each curve's mean over iterations ``[start, end)``; a run that did not log every one
-    of them is an error naming the run and the iterations it has."""
+def span_means(runs: dict[str, pd.DataFrame], arms: Sequence[str], start: int, end: int) -> pd.DataFrame:
+    """Rows ``run, arm`` (one arm per run): each curve's mean over iterations ``[start, end)``; a run that
+    did not log every one of them is an error naming the run and the iterations it has."""
+    if len(arms) != len(runs):
+        raise ValueError(f"{len(arms)} arms for {len(runs)} runs: give one per run")
     rows = []
-    for label, df in runs.items():
+    for (label, df), arm in zip(runs.items(), arms):
         part = df[(df["iteration"] >= start) & (df["iteration"] < end)]
         if part["iteration"].nunique() != end - start:
             have = f"{int(df['iteration'].min())}..{int(df['iteration'].max())}" if len(df) else "none"
@@ -120,16 +122,15 @@ def span_means(runs: dict[str, pd.DataFrame], start: int, end: int) -> pd.DataFr
                 f"run {label!r} logged {part['iteration'].nunique()} of the {end - start} iterations "
                 f"{start}..{end - 1} (it has iterations {have}): choose a span every run covers"
             )
-        rows.append({"run": label, **part[list(CURVES)].mean().to_dict()})
+        rows.append({"run": label, "arm": arm, **part[list(CURVES)].mean().to_dict()})
     return pd.DataFrame(rows)
 
 
-def arm_table(means: pd.DataFrame, arms: Sequence[str]) -> pd.DataFrame:
-    """Rows per arm (first-seen order) then, with exactly two arms, ``welch t``/``welch df``/``welch p``:
+def arm_table(means: pd.DataFrame) -> pd.DataFrame:
+    """From :func:`span_means` rows: rows per arm (first-seen order) then, with exactly two arms, ``welch t``/
+    ``welch df``/``welch p``:
     columns ``n`` and, per curve, ``mean ± std`` over the arm's runs (std with ddof=1, "—" for n=1)."""
-    if len(arms) != len(means):
-        raise ValueError(f"{len(arms)} arms for {len(means)} runs: give one per run")
-    by_arm = {a: means[[x == a for x in arms]] for a in dict.fromkeys(arms)}
+    by_arm = {a: means[means["arm"] == a] for a in dict.fromkeys(means["arm"])}
     rows = []
     for arm, part in by_arm.items():
         row = {"arm": arm, "n": str(len(part))}
@@ -213,13 +214,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"compare: wrote {png}, {args.out.with_suffix('.md')}, {args.out.with_suffix('.csv')}")
     if span is not None:
         try:
-            means = span_means(runs, *span)
+            means = span_means(runs, arms, *span)
         except ValueError as e:
             p.error(str(e))
         stem = args.out.with_name(f"{args.out.stem}_at_{span[0]}-{span[1]}")
-        means.insert(1, "arm", arms)
         means.to_csv(stem.with_suffix(".csv"), index=False)
-        arms_md = to_markdown(arm_table(means.drop(columns="arm"), arms))
+        arms_md = to_markdown(arm_table(means))
         head = f"Iterations {span[0]}..{span[1] - 1}: mean per run, then mean ± std over each arm's runs.\n\n"
         stem.with_suffix(".md").write_text(head + to_markdown(means) + "\n" + arms_md)
         print(arms_md, end="")
