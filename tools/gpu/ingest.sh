@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
 # Here, after a `run` of tools/gpu/session.sh: copy what it left under $OUT/run into the run directory and
-# publish it (summary, metrics, learning curve). The GPU machine's files are read-only copies.
+# publish it (summary, metrics, learning curve, and the latest checkpoint). The GPU machine's files are
+# read-only copies.
 #   bash tools/gpu/ingest.sh <files_at> <run dir> <results dir> "<command the GPU ran>"
+# GPU time comes in short sessions and runs/ does not outlive this machine, so the latest checkpoint (~6 MB
+# for DELTA) is published too, as <results dir>/checkpoints/model_<it>.pt (only the latest is kept in the
+# tree; git keeps the earlier ones): a later session rebuilds the run directory from it with
+# tools/gpu/restore.sh and resumes the same run instead of starting over.
 set -euo pipefail
 src=$1 run=$2 dest=$3 cmd=$4
 [[ -d $src/run ]] || { echo "no run/ under $src" >&2; exit 2; }
@@ -13,3 +18,10 @@ for f in "$src"/run/model_*.pt; do
   [[ -f $f ]] && install -m 644 "$f" "$run/checkpoints/$(basename "$f")"
 done
 python -m deltaloco.analysis.run_summary "$run" --out "$dest" --force --command "$cmd"
+latest=$(find "$run/checkpoints" -name 'model_*.pt' | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2)
+if [[ -n $latest ]]; then
+  mkdir -p "$dest/checkpoints"
+  find "$dest/checkpoints" -name 'model_*.pt' ! -name "$(basename "$latest")" -delete
+  install -m 644 "$latest" "$dest/checkpoints/$(basename "$latest")"
+  echo "ingest: published $(basename "$latest") ($(du -h "$latest" | cut -f1)) in $dest/checkpoints"
+fi
