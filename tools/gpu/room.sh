@@ -18,8 +18,8 @@ tree_bytes() {
 case ${1:-} in
   check)
     tree=$(tree_bytes)
-    for half in .gpu-a .gpu-b; do
-      [[ -d $half ]] || { echo "$half: missing (bash ../shared/gpu/stage.sh)"; continue; }
+    for half in .gpu-a .gpu-b .gpu-c; do
+      [[ -d $half ]] || { echo "$half: missing (bash ../shared/gpu/stage.sh; .gpu-c: tools/gpu/stage_clang.sh)"; continue; }
       total=$((tree + $(du -sb "$half" | cut -f1)))
       verdict=$([[ $total -le $limit ]] && echo fits || echo "TOO LARGE: bash tools/gpu/room.sh out")
       printf '%s: tree %.1f MiB + %s = %.1f MiB of 64: %s\n' "$half" "$(bc -l <<< "$tree / 1048576")" \
