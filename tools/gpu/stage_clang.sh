@@ -22,7 +22,9 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 dest=/tmp/gpu-site/warp/bin/warp-clang.so
 [[ -d /tmp/gpu-site/warp/bin ]] || { echo "add.sh: /tmp/gpu-site has no warp; run bash .gpu-b/install.sh first" >&2; exit 2; }
 if [[ ! -f $dest ]]; then
-  xz -dc "$here/warp-clang.so.xz" > "$dest.tmp"
+  # python's lzma, as install.sh does: the GPU machine need not have the xz tool
+  python3 -c "import lzma, shutil, sys; shutil.copyfileobj(lzma.open(sys.argv[1]), open(sys.argv[2], 'wb'), 1 << 24)" \
+    "$here/warp-clang.so.xz" "$dest.tmp"
   [[ $(sha256sum "$dest.tmp" | cut -c1-64) == $(cat "$here/SHA256") ]] || { echo "add.sh: checksum mismatch" >&2; exit 3; }
   mv "$dest.tmp" "$dest"
 fi
