@@ -100,6 +100,24 @@ def test_efficiency_times_a_resumed_run_on_its_last_card_only(tmp_path, first_se
     ).mean == pytest.approx((48 * 10 + 49 * 2) / 97)
 
 
+def test_efficiency_times_runs_at_one_env_count(tmp_path):
+    plain = metrics_frame([0.5, 0.5])  # plain iterations take 2 s
+    for seed in (0, 1):
+        make_run(tmp_path, f"gpu_s{seed}", encoder="delta", seed=seed, metrics=plain)
+        _set_config(tmp_path / f"gpu_s{seed}", env__num_envs=None, env__num_envs_cuda=4096, device="cuda")
+    few = metrics_frame([0.5, 0.5]).assign(time_iter_s=0.5)  # a 1024-env run iterates faster
+    make_run(tmp_path, "few_envs", encoder="delta", seed=2, metrics=few)
+    _set_config(tmp_path / "few_envs", env__num_envs=1024)
+    runs = load_runs(tmp_path)
+    assert sorted(r.num_envs for r in runs.runs) == [1024, 4096, 4096]
+    t = build_efficiency(runs, flops_fn=_no_flops)
+    cell = t.cell("DELTA 26x16", "iter_time_s")
+    assert (cell.mean, cell.n) == (pytest.approx(2.0), 2)
+    (note,) = [t.footnotes[k - 1] for k in cell.notes if "left out" in t.footnotes[k - 1]]
+    assert "at 4096 envs" in note and "few_envs (1024 envs)" in note and "gpu_s0" not in note
+    assert any("left out" in t.footnotes[k - 1] for k in t.cell("DELTA 26x16", "relative_speed").notes)
+
+
 def test_efficiency_flops_from_flops_module(runs_root):
     pytest.importorskip("deltaloco.flops")
     t = build_efficiency(load_runs(runs_root))

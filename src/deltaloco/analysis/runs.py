@@ -182,6 +182,19 @@ class Run:
         # "auto" says nothing about the hardware the run used.
         return None if val in (None, "auto") else str(val)
 
+    @property
+    def num_envs(self) -> int | None:
+        """Parallel envs the run trained with: ``env.num_envs``, or when that is null the per-device
+        default it resolved to (``env.num_envs_cuda`` on a CUDA run, else ``env.num_envs_cpu``); None
+        when the config says neither (hand-made or older run directories)."""
+        val = _select(self.config, "env.num_envs")
+        if val is None:
+            on_cuda = str(self.status.get("device") or _select(self.config, "device") or "").startswith(
+                "cuda"
+            )
+            val = _select(self.config, "env.num_envs_cuda" if on_cuda else "env.num_envs_cpu")
+        return None if val is None else int(val)
+
     @functools.cached_property
     def timed(self) -> tuple[pd.DataFrame, str | None, str | None]:
         """``(metrics rows, card, note)`` whose wall-clock times compare: timings only compare on one card.

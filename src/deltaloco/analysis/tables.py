@@ -12,6 +12,7 @@ percent. Which runs a row uses (docs/tables.md has the full list):
 from __future__ import annotations
 
 import importlib
+from collections import Counter
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -264,6 +265,28 @@ def default_flops_fn(encoder: str, map_tag: str, config: DictConfig | None) -> f
     return float(flops.count_flops(enc, spec))
 
 
+def timing_env_count(runs: Sequence[Run]) -> int | None:
+    """The env count iteration times are compared at: the one most runs trained with (ties: the larger).
+    Iteration time grows with the number of envs, so pooling or dividing times of different counts
+    would compare set-ups, not encoders."""
+    counts = Counter(r.num_envs for r in runs if r.num_envs is not None)
+    return max(counts, key=lambda n: (counts[n], n)) if counts else None
+
+
+def _timing_runs(table: Table, runs: Sequence[Run], envs: int | None, *cells: Cell) -> list[Run]:
+    """``runs`` at ``envs`` envs (or of unknown count); a footnote on ``cells`` names the rest."""
+    kept = [r for r in runs if r.num_envs is None or r.num_envs == envs]
+    left = [f"{r.name} ({r.num_envs} envs)" for r in runs if r not in kept]
+    if left:
+        number = table.note(
+            f"iteration times compared at {envs} envs (the count most runs used); left out: "
+            + ", ".join(left)
+        )
+        for cell in cells:
+            cell.notes.append(number)
+    return kept
+
+
 def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Table:
     cols = [
         Column("flops_m", "Encoder FLOPs", "M"),
@@ -271,7 +294,8 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
         Column("relative_speed", "Relative training speed", "×"),
     ]
     t = Table("efficiency", "Encoder FLOPs and wall-clock training efficiency", "Encoder / map", [], cols)
-    base_runs = runset.select(encoder="AME", map_tag=STD_MAP)
+    envs = timing_env_count(runset.runs)
+    base_runs = [r for r in runset.select(encoder="AME", map_tag=STD_MAP) if r.num_envs in (None, envs)]
     base = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in base_runs)
     devices = sorted({r.timed[1] for r in runset.runs if r.timed[1]})
     for map_tag in (STD_MAP, HIGH_MAP):
@@ -288,17 +312,19 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
             else:
                 fc.mean = flops / 1e6
             t.cells[(row, "flops_m")] = fc
-            t.cells[(row, "iter_time_s")] = seed_cell(
+            rc = Cell(paper=pv["relative_speed"], decimals=2)
+            timing = _timing_runs(t, runs, envs, rc)
+            t.cells[(row, "iter_time_s")] = ic = seed_cell(
                 t,
-                runs,
+                timing,
                 lambda r: (agg.mean_iteration_time(r.timed[0]), r.timed[2]),
                 what=what,
                 paper_value=pv["iter_time_s"],
                 scale=1.0,
                 decimals=3,
             )
-            rc = Cell(paper=pv["relative_speed"], decimals=2)
-            it = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in runs)
+            ic.notes[:0] = [n for n in rc.notes if n not in ic.notes]
+            it = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in timing)
             if it.n and base.n:
                 rc.mean, rc.n = base.mean / it.mean, it.n
             else:
