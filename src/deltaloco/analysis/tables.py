@@ -273,18 +273,14 @@ def timing_env_count(runs: Sequence[Run]) -> int | None:
     return max(counts, key=lambda n: (counts[n], n)) if counts else None
 
 
-def _timing_runs(table: Table, runs: Sequence[Run], envs: int | None, *cells: Cell) -> list[Run]:
-    """``runs`` at ``envs`` envs (or of unknown count); a footnote on ``cells`` names the rest."""
+def _timing_runs(table: Table, runs: Sequence[Run], envs: int | None) -> tuple[list[Run], list[int]]:
+    """``(runs at envs envs or of unknown count, footnote numbers)``; the footnote names the rest."""
     kept = [r for r in runs if r.num_envs is None or r.num_envs == envs]
     left = [f"{r.name} ({r.num_envs} envs)" for r in runs if r not in kept]
-    if left:
-        number = table.note(
-            f"iteration times compared at {envs} envs (the count most runs used); left out: "
-            + ", ".join(left)
-        )
-        for cell in cells:
-            cell.notes.append(number)
-    return kept
+    if not left:
+        return kept, []
+    text = f"iteration times compared at {envs} envs (the count most runs used); left out: " + ", ".join(left)
+    return kept, [table.note(text)]
 
 
 def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Table:
@@ -295,7 +291,7 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
     ]
     t = Table("efficiency", "Encoder FLOPs and wall-clock training efficiency", "Encoder / map", [], cols)
     envs = timing_env_count(runset.runs)
-    base_runs = [r for r in runset.select(encoder="AME", map_tag=STD_MAP) if r.num_envs in (None, envs)]
+    base_runs, _ = _timing_runs(t, runset.select(encoder="AME", map_tag=STD_MAP), envs)
     base = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in base_runs)
     devices = sorted({r.timed[1] for r in runset.runs if r.timed[1]})
     for map_tag in (STD_MAP, HIGH_MAP):
@@ -312,8 +308,7 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
             else:
                 fc.mean = flops / 1e6
             t.cells[(row, "flops_m")] = fc
-            rc = Cell(paper=pv["relative_speed"], decimals=2)
-            timing = _timing_runs(t, runs, envs, rc)
+            timing, left_out = _timing_runs(t, runs, envs)
             t.cells[(row, "iter_time_s")] = ic = seed_cell(
                 t,
                 timing,
@@ -323,7 +318,8 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
                 scale=1.0,
                 decimals=3,
             )
-            ic.notes[:0] = [n for n in rc.notes if n not in ic.notes]
+            ic.notes[:0] = left_out
+            rc = Cell(paper=pv["relative_speed"], decimals=2, notes=list(left_out))
             it = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in timing)
             if it.n and base.n:
                 rc.mean, rc.n = base.mean / it.mean, it.n
