@@ -3,7 +3,7 @@
 # tools/gpu/ingest.sh committed under results/runs/<name> (config, metrics, status, latest checkpoint),
 # so that `run` can carry it and `session.sh resume` continues the same run.
 #   bash tools/gpu/restore.sh results/runs/<name> runs/gpu/<name>
-# then carry [".gpu-b", "runs/gpu/<name>"] on the install call (it must fit 64 MiB: room.sh check).
+# then carry [".gpu-c", "runs/gpu/<name>"] on the call that adds .gpu-c and resumes (room.sh check: 64 MiB).
 # Refuses to touch an existing run directory: that one may hold newer work than the published copy.
 set -euo pipefail
 src=$1 run=$2
