@@ -18,7 +18,7 @@ for f in "$src"/run/model_*.pt; do
   [[ -f $f ]] && install -m 644 "$f" "$run/checkpoints/$(basename "$f")"
 done
 python -m deltaloco.analysis.run_summary "$run" --out "$dest" --force --command "$cmd"
-latest=$(find "$run/checkpoints" -name 'model_*.pt' | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2)
+latest=$(find "$run/checkpoints" -name 'model_*.pt' | sort -V | tail -1)
 if [[ -n $latest ]]; then
   mkdir -p "$dest/checkpoints"
   find "$dest/checkpoints" -name 'model_*.pt' ! -name "$(basename "$latest")" -delete
