@@ -9,7 +9,13 @@ import pytest
 from analysis_runs import make_run, metrics_frame
 from omegaconf import OmegaConf
 
-from deltaloco.analysis.figures import curve_stats, learning_curves, training_curves, training_stats
+from deltaloco.analysis.figures import (
+    curve_stats,
+    learning_curves,
+    seed_coverage,
+    training_curves,
+    training_stats,
+)
 from deltaloco.analysis.runs import load_runs
 
 
@@ -30,10 +36,12 @@ def test_learning_curves_one_png_per_group(tmp_path):
     make_run(root, "b", encoder="ame", map_option="high", curriculum="fine", metrics=metrics_frame([0.1]))
     paths = learning_curves(load_runs(root), tmp_path / "fig")
     assert sorted(p.name for p in paths) == [
+        "learning_curves_26x16_standard.csv",
         "learning_curves_26x16_standard.png",
+        "learning_curves_41x25_fine.csv",
         "learning_curves_41x25_fine.png",
     ]
-    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths if p.suffix == ".png")
 
 
 def _with_curriculum(stages, emas_a, emas_b):
@@ -96,3 +104,31 @@ def test_training_curves_note_seeds_of_a_mixed_config(tmp_path):
     (delta,) = notes["DELTA"]
     assert "differ" in delta and "delta-s0, delta-s1" in delta and "env.num_envs" in delta
     assert notes["MLP"].tolist() == [""]  # one seed: nothing pooled, nothing to note
+
+
+def test_seed_coverage_splits_the_mean_where_a_seed_ends(tmp_path):
+    root = tmp_path / "runs"
+    make_run(root, "a", encoder="delta", seed=0, metrics=metrics_frame([0.2, 0.6]))
+    make_run(root, "b", encoder="delta", seed=1, metrics=metrics_frame([0.4, 0.8, 0.9, 1.0]))
+    st = curve_stats(load_runs(root).runs)
+    full, partial = seed_coverage(st, seeds=2)
+    assert full.tolist()[:2] == pytest.approx([30.0, 70.0]) and full.iloc[2:].isna().all()
+    # the dashed part starts at the last iteration both seeds have, so the two lines join
+    assert partial.isna().tolist() == [True, False, False, False]
+    assert partial.iloc[1:].tolist() == pytest.approx([70.0, 90.0, 100.0])
+    # every seed present everywhere: no dashed part
+    full, partial = seed_coverage(st.iloc[:2], seeds=2)
+    assert full.notna().all() and partial.isna().all()
+
+
+def test_learning_curves_csv_counts_the_seeds_behind_each_point(tmp_path):
+    root = tmp_path / "runs"
+    make_run(root, "a", encoder="delta", seed=0, metrics=metrics_frame([0.2, 0.6]))
+    make_run(root, "b", encoder="delta", seed=1, metrics=metrics_frame([0.4, 0.8, 0.9]))
+    paths = learning_curves(load_runs(root), tmp_path / "fig")
+    assert [p.name for p in paths] == [
+        "learning_curves_26x16_standard.png",
+        "learning_curves_26x16_standard.csv",
+    ]
+    table = pd.read_csv(paths[1])
+    assert table["n"].tolist() == [2, 2, 1] and table["mean"].tolist() == pytest.approx([30.0, 70.0, 90.0])

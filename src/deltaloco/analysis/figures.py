@@ -1,5 +1,6 @@
 """Learning curves, one line per encoder (mean over seeds, band ± one sample std where >= 2 seeds have that
-iteration), one PNG per (map size, curriculum) group of runs:
+iteration; the mean is solid where every seed has the iteration and dashed where fewer do, so a mean that
+is one long seed's curve is not read as n seeds'), one PNG per (map size, curriculum) group of runs:
 
 - ``learning_curves_<map>_<curriculum>.png``: the in-training evaluations' mean stage-10 SR over the
   training terrains vs iteration (the paper's success rate);
@@ -77,9 +78,25 @@ def _color(encoder: str) -> str:
     return f"C{_order_key(encoder)[0] % 10}"
 
 
-def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float) -> None:
-    """One encoder's mean line and ± std band (clipped to [lo, hi]) on ``ax``."""
-    ax.plot(st["iteration"], st["mean"], color=color, label=label)
+def seed_coverage(st: pd.DataFrame, seeds: int) -> tuple[pd.Series, pd.Series]:
+    """Split a :func:`_seed_stats` ``mean`` into the part over all ``seeds`` and the part over fewer (where
+    some seed's run has ended or not yet logged), NaN elsewhere. The partial part also keeps the
+    full-coverage points next to it, so the two lines join. Returns ``(full, partial)``, indexed as ``st``."""
+    full_mask = st["n"] >= seeds
+    near = full_mask & (~full_mask.shift(1, fill_value=True) | ~full_mask.shift(-1, fill_value=True))
+    return st["mean"].where(full_mask), st["mean"].where(~full_mask | near)
+
+
+def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float, seeds: int) -> bool:
+    """One encoder's mean line and ± std band (clipped to [lo, hi]) on ``ax``: solid where all ``seeds``
+    have the iteration, dashed where fewer do. Returns whether a dashed part was drawn."""
+    full, partial = seed_coverage(st, seeds)
+    dashed = bool(partial.notna().any() and (st["n"] < seeds).any())
+    if full.notna().any():
+        ax.plot(st["iteration"], full, color=color, label=label)
+        label = None
+    if dashed:
+        ax.plot(st["iteration"], partial, color=color, linestyle="--", label=label)
     band = st.dropna(subset=["std"])
     ax.fill_between(
         band["iteration"],
@@ -89,6 +106,17 @@ def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float) ->
         alpha=0.2,
         linewidth=0,
     )
+    return dashed
+
+
+def _legend(ax, dashed: bool, loc: str) -> None:
+    """The encoders' legend, with a grey dashed entry explaining the dashed parts when there are any."""
+    handles, labels = ax.get_legend_handles_labels()
+    if dashed:
+        (proxy,) = ax.plot([], [], color="grey", linestyle="--")
+        handles.append(proxy)
+        labels.append("dashed: over fewer seeds than n")
+    ax.legend(handles, labels, loc=loc, fontsize="small")
 
 
 class _Notes:
@@ -133,32 +161,44 @@ def _save(plt, fig, path: Path) -> Path:
 
 
 def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
-    """Write ``learning_curves_<map>_<curriculum>.png`` into ``out_dir``; returns the paths."""
+    """Write ``learning_curves_<map>_<curriculum>.png`` and the plotted numbers beside it as ``.csv``
+    (``encoder, iteration, mean, std, n, note``) into ``out_dir``; returns the paths. As in
+    :func:`training_curves`, several seeds are each drawn thin and the mean is dashed where fewer than all
+    of them have the iteration."""
     plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for (map_tag, curriculum), by_enc in sorted(_group(runset).items()):
         fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=150, layout="constrained")
         notes = _Notes()
-        drawn = 0
+        rows, dashed = [], False
         for enc in sorted(by_enc, key=_order_key):
             st = curve_stats(by_enc[enc])
             if st.empty:
                 continue
-            _band(ax, st, _color(enc), notes.label(enc, by_enc[enc]), 0.0, 100.0)
-            drawn += 1
-        if not drawn:
+            runs = by_enc[enc]
+            dashed |= _band(ax, st, _color(enc), notes.label(enc, runs), 0.0, 100.0, len(runs))
+            if len(runs) > 1:
+                for run in runs:
+                    c = agg.eval_curve(run.metrics)
+                    ax.plot(c["iteration"], c["mean_sr"] * 100.0, color=_color(enc), linewidth=0.5, alpha=0.4)
+            rows.append(st.assign(encoder=enc, note=notes.note[enc]))
+        if not rows:
             plt.close(fig)
             continue
-        ax.axhline(paper.SR_THRESHOLD * 100, color="grey", linestyle="--", linewidth=0.8)
+        ax.axhline(paper.SR_THRESHOLD * 100, color="grey", linestyle=":", linewidth=0.8)
         ax.set_xlabel("iteration")
         ax.set_ylabel("mean stage-10 SR (%)")
         ax.set_ylim(0, 100)
         ax.set_title(f"Learning curves, map {map_tag}, curriculum {curriculum}")
-        ax.legend(loc="lower right", fontsize="small")
+        _legend(ax, dashed, "upper left")
         ax.grid(alpha=0.3)
         notes.draw(fig)
-        paths.append(_save(plt, fig, out_dir / f"learning_curves_{map_tag}_{curriculum}.png"))
+        stem = out_dir / f"learning_curves_{map_tag}_{curriculum}"
+        paths.append(_save(plt, fig, stem.with_suffix(".png")))
+        table = pd.concat(rows, ignore_index=True)[["encoder", "iteration", "mean", "std", "n", "note"]]
+        table.to_csv(stem.with_suffix(".csv"), index=False, float_format="%.6g")
+        paths.append(stem.with_suffix(".csv"))
     return paths
 
 
@@ -167,7 +207,7 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     the plotted numbers beside it as ``.csv`` (``encoder, curve, iteration, mean, std, n, note``; ``note``
     is the line's mixed-config description, empty when its seeds differ only in seed) into
     ``out_dir``; returns the paths. Where an encoder has several seeds each is also drawn as a thin line
-    (the mean is over the seeds present, so it jumps where one ends). A group none of whose runs logged
+    (the mean is over the seeds present, so it jumps where one ends, and is dashed from there). A group none of whose runs logged
     the curriculum is skipped."""
     plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -185,11 +225,12 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         fig, axes = plt.subplots(1, len(TRAINING_PANELS), figsize=(10.0, 3.8), dpi=150, layout="constrained")
         notes = _Notes()
         labels = {enc: notes.label(enc, by_enc[enc]) for enc in stats}
+        dashed = False
         for k, ((col, label, (lo, hi)), ax) in enumerate(zip(TRAINING_PANELS, axes, strict=True)):
             for enc, per_enc in stats.items():
                 if per_enc[k].empty:
                     continue
-                _band(ax, per_enc[k], _color(enc), labels[enc], lo, hi)
+                dashed |= _band(ax, per_enc[k], _color(enc), labels[enc], lo, hi, len(per_run[enc]))
                 if len(per_run[enc]) > 1:  # each seed thin, so a seed that ends early is seen as such
                     for c in per_run[enc]:
                         ax.plot(c["iteration"], c[col], color=_color(enc), linewidth=0.5, alpha=0.4)
@@ -197,7 +238,7 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
             ax.set_xlabel("iteration")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-        axes[0].legend(loc="upper left", fontsize="small")
+        _legend(axes[0], dashed, "upper left")
         fig.suptitle(f"Training curves (mean over terrains), map {map_tag}, curriculum {curriculum}")
         notes.draw(fig)
         stem = out_dir / f"training_curves_{map_tag}_{curriculum}"
