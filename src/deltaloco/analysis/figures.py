@@ -91,7 +91,7 @@ def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float, se
     """One encoder's mean line and ± std band (clipped to [lo, hi]) on ``ax``: solid where all ``seeds``
     have the iteration, dashed where fewer do. Returns whether a dashed part was drawn."""
     full, partial = seed_coverage(st, seeds)
-    dashed = bool(partial.notna().any() and (st["n"] < seeds).any())
+    dashed = bool((st["n"] < seeds).any())
     if full.notna().any():
         ax.plot(st["iteration"], full, color=color, label=label)
         label = None
@@ -207,8 +207,8 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
     the plotted numbers beside it as ``.csv`` (``encoder, curve, iteration, mean, std, n, note``; ``note``
     is the line's mixed-config description, empty when its seeds differ only in seed) into
     ``out_dir``; returns the paths. Where an encoder has several seeds each is also drawn as a thin line
-    (the mean is over the seeds present, so it jumps where one ends, and is dashed from there). A group none of whose runs logged
-    the curriculum is skipped."""
+    (the mean is over the seeds present, so it jumps where one ends, and is dashed from there). A group
+    none of whose runs logged the curriculum is skipped."""
     plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
