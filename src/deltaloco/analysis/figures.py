@@ -47,11 +47,15 @@ def _seed_stats(frames: list[pd.DataFrame], column: str) -> pd.DataFrame:
     return out.sort_values("iteration").reset_index(drop=True)
 
 
+def _eval_curves(runs: list[Run]) -> list[pd.DataFrame]:
+    """One frame per run: its in-training evaluations' ``iteration, mean_sr`` with ``mean_sr`` in %."""
+    return [agg.eval_curve(run.metrics).assign(mean_sr=lambda d: d["mean_sr"] * 100.0) for run in runs]
+
+
 def curve_stats(runs: list[Run]) -> pd.DataFrame:
     """Per iteration: ``mean``, ``std`` (sample, NaN below 2 seeds) and ``n`` of the seeds' mean
     stage-10 SR [%]. Columns ``iteration, mean, std, n``; iterations sorted."""
-    frames = [agg.eval_curve(run.metrics).assign(mean_sr=lambda d: d["mean_sr"] * 100.0) for run in runs]
-    return _seed_stats(frames, "mean_sr")
+    return _seed_stats(_eval_curves(runs), "mean_sr")
 
 
 def training_stats(runs: list[Run], column: str) -> pd.DataFrame:
@@ -107,6 +111,19 @@ def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float, se
         linewidth=0,
     )
     return dashed
+
+
+def _thin(ax, frames: list[pd.DataFrame], column: str, color: str) -> None:
+    """Each seed's ``column`` as a thin line when there are several, so a seed that ends early shows."""
+    if len(frames) > 1:
+        for f in frames:
+            ax.plot(f["iteration"], f[column], color=color, linewidth=0.5, alpha=0.4)
+
+
+def _write_csv(table: pd.DataFrame, stem: Path) -> Path:
+    path = stem.with_suffix(".csv")
+    table.to_csv(path, index=False, float_format="%.6g")
+    return path
 
 
 def _legend(ax, dashed: bool, loc: str) -> None:
@@ -173,15 +190,12 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         notes = _Notes()
         rows, dashed = [], False
         for enc in sorted(by_enc, key=_order_key):
-            st = curve_stats(by_enc[enc])
+            runs, frames = by_enc[enc], _eval_curves(by_enc[enc])
+            st = _seed_stats(frames, "mean_sr")
             if st.empty:
                 continue
-            runs = by_enc[enc]
             dashed |= _band(ax, st, _color(enc), notes.label(enc, runs), 0.0, 100.0, len(runs))
-            if len(runs) > 1:
-                for run in runs:
-                    c = agg.eval_curve(run.metrics)
-                    ax.plot(c["iteration"], c["mean_sr"] * 100.0, color=_color(enc), linewidth=0.5, alpha=0.4)
+            _thin(ax, frames, "mean_sr", _color(enc))
             rows.append(st.assign(encoder=enc, note=notes.note[enc]))
         if not rows:
             plt.close(fig)
@@ -197,8 +211,7 @@ def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         stem = out_dir / f"learning_curves_{map_tag}_{curriculum}"
         paths.append(_save(plt, fig, stem.with_suffix(".png")))
         table = pd.concat(rows, ignore_index=True)[["encoder", "iteration", "mean", "std", "n", "note"]]
-        table.to_csv(stem.with_suffix(".csv"), index=False, float_format="%.6g")
-        paths.append(stem.with_suffix(".csv"))
+        paths.append(_write_csv(table, stem))
     return paths
 
 
@@ -231,9 +244,7 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
                 if per_enc[k].empty:
                     continue
                 dashed |= _band(ax, per_enc[k], _color(enc), labels[enc], lo, hi, len(per_run[enc]))
-                if len(per_run[enc]) > 1:  # each seed thin, so a seed that ends early is seen as such
-                    for c in per_run[enc]:
-                        ax.plot(c["iteration"], c[col], color=_color(enc), linewidth=0.5, alpha=0.4)
+                _thin(ax, per_run[enc], col, _color(enc))
             ax.ticklabel_format(axis="y", useOffset=False)
             ax.set_xlabel("iteration")
             ax.set_ylabel(label)
@@ -252,6 +263,5 @@ def training_curves(runset: RunSet, out_dir: Path) -> list[Path]:
         table = pd.concat(rows, ignore_index=True)[
             ["encoder", "curve", "iteration", "mean", "std", "n", "note"]
         ]
-        table.to_csv(stem.with_suffix(".csv"), index=False, float_format="%.6g")
-        paths.append(stem.with_suffix(".csv"))
+        paths.append(_write_csv(table, stem))
     return paths
