@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from deltaloco.config import UsageError, compose
+from deltaloco.provenance import machine_id
 from deltaloco.rl.logging import write_status
 from deltaloco.train import rsl_rl_config, run_name, train, unique_run_dir
 
@@ -160,6 +161,7 @@ def test_resume_continues_after_latest_checkpoint(tmp_path, monkeypatch):
     segments = final["segments"]
     assert [(seg["first_iteration"], seg.get("last_iteration")) for seg in segments] == [(0, 1), (2, None)]
     assert all(seg["device"] == "cpu" and seg["commit"] == final["commit"] for seg in segments)
+    assert {seg["machine"] for seg in segments} == {machine_id()}  # one machine, one boot: times compare
 
 
 def test_segments_keep_every_machine_and_drop_discarded_stretches():

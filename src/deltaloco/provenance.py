@@ -39,6 +39,22 @@ def device_name(device: torch.device | str) -> str:
     return f"CPU {platform.processor() or platform.machine()} ({torch.get_num_threads()} threads)"
 
 
+BOOT_ID = Path("/proc/sys/kernel/random/boot_id")
+
+
+def machine_id(path: Path = BOOT_ID) -> str | None:
+    """This boot of this machine (Linux ``boot_id``), or None where the kernel does not say.
+
+    Two processes share it only while they run on one machine between two reboots, so wall-clock
+    times that carry the same id were measured on the same hardware in the same state; the card's
+    name alone does not say that (two leased "NVIDIA H200" machines trained one run 1.5x apart).
+    """
+    try:
+        return path.read_text().strip() or None
+    except OSError:
+        return None
+
+
 def utc_now() -> str:
     """ISO-8601 UTC timestamp to the second."""
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")

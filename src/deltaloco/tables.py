@@ -1,11 +1,14 @@
 """``python -m deltaloco.tables``: rebuild every table of the paper from run directories on disk.
 
     python -m deltaloco.tables [--runs runs] [--out results/tables] [--format md|latex|csv|json|all]
-                               [--figures] [--include-unfinished]
+                               [--figures] [--include-unfinished] [--timing-runs DIR]
 
 Writes ``table_<key>.{md,tex,csv}`` (one file per table per format) and an index ``README.md`` into
 ``--out``, the only place it writes (plus ``--out/figures/`` with ``--figures``); ``--format json``
-prints every table as JSON on stdout instead. Schema of the runs read: docs/tables.md.
+prints every table as JSON on stdout instead. ``--timing-runs`` takes the efficiency table (mean
+iteration time, relative training speed) from other runs than the rest, e.g. short runs of each encoder
+trained one after another on one machine (docs/tables.md "Timing runs"). Schema of the runs read:
+docs/tables.md.
 """
 
 from __future__ import annotations
@@ -31,15 +34,16 @@ def _inside(a: Path, b: Path) -> bool:
     return a == b or b in a.parents
 
 
-def check_out_dir(out: Path, runset: RunSet) -> None:
+def check_out_dir(out: Path, *runsets: RunSet) -> None:
     """Refuse output dirs that would write into logged runs or over files we did not write."""
     out_r = out.resolve()
-    root = runset.root.resolve()
-    if _inside(out_r, root) or _inside(root, out_r):
-        raise ValueError(
-            f"--out {str(out)!r} overlaps the runs directory {str(runset.root)!r}; "
-            "choose a separate folder such as results/tables"
-        )
+    for runset in runsets:
+        root = runset.root.resolve()
+        if _inside(out_r, root) or _inside(root, out_r):
+            raise ValueError(
+                f"--out {str(out)!r} overlaps the runs directory {str(runset.root)!r}; "
+                "choose a separate folder such as results/tables"
+            )
     readme = out / "README.md"
     if readme.is_file() and not readme.read_text(encoding="utf-8").startswith(README_MARK):
         raise ValueError(
@@ -66,7 +70,24 @@ def _runs_json(runset: RunSet) -> list[dict]:
     ]
 
 
-def index_readme(runset: RunSet, tables, written: dict[str, list[Path]], figures: list[Path], argv) -> str:
+def _runs_rows(runset: RunSet) -> list[str]:
+    lines = ["| run | encoder | map | curriculum | seed | state | iterations trained | commit | device |"]
+    lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for r in _runs_json(runset):
+        cells = [r["name"], r["encoder"], r["map"], r["curriculum"], r["seed"], r["state"]]
+        cells += [r["iterations_trained"], r["commit"] or "—", r["device"] or "—"]
+        lines.append("| " + " | ".join(render.md_escape(str(c)) for c in cells) + " |")
+    return lines
+
+
+def index_readme(
+    runset: RunSet,
+    tables,
+    written: dict[str, list[Path]],
+    figures: list[Path],
+    argv,
+    timing: RunSet | None = None,
+) -> str:
     when = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
         README_MARK,
@@ -83,16 +104,13 @@ def index_readme(runset: RunSet, tables, written: dict[str, list[Path]], figures
     for t in tables:
         files = ", ".join(f"[{p.name}]({p.name})" for p in written.get(t.key, []))
         lines.append(f"- {t.title} (`{t.key}`): {files}")
-    lines += ["", "## Runs used", ""]
-    lines.append("| run | encoder | map | curriculum | seed | state | iterations trained | commit | device |")
-    lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    for r in _runs_json(runset):
-        cells = [r["name"], r["encoder"], r["map"], r["curriculum"], r["seed"], r["state"]]
-        cells += [r["iterations_trained"], r["commit"] or "—", r["device"] or "—"]
-        lines.append("| " + " | ".join(render.md_escape(str(c)) for c in cells) + " |")
-    if runset.skipped:
+    lines += ["", "## Runs used", ""] + _runs_rows(runset)
+    if timing is not None:
+        lines += ["", f"## Runs timed for the efficiency table (`{timing.root}`)", ""] + _runs_rows(timing)
+    skipped = runset.skipped + ([] if timing is None else timing.skipped)
+    if skipped:
         lines += ["", "## Runs skipped", "", "| path | reason |", "| --- | --- |"]
-        lines += [f"| {p} | {render.md_escape(why)} |" for p, why in runset.skipped]
+        lines += [f"| {p} | {render.md_escape(why)} |" for p, why in skipped]
     if figures:
         lines += ["", "## Figures", ""]
         lines += [f"- [{p.name}](figures/{p.name})" for p in figures]
@@ -106,17 +124,26 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
     parser.add_argument("--format", choices=FORMATS, default="all", help="output format (json: stdout)")
     parser.add_argument("--figures", action="store_true", help="also write learning- and training-curve PNGs")
     parser.add_argument("--include-unfinished", action="store_true", help="use runs not yet finished")
+    parser.add_argument(
+        "--timing-runs",
+        type=Path,
+        default=None,
+        help="root of the runs the efficiency table times (default: --runs)",
+    )
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
 
     try:
         runset = load_runs(args.runs, include_unfinished=args.include_unfinished)
+        timing = None
+        if args.timing_runs is not None:
+            timing = load_runs(args.timing_runs, include_unfinished=args.include_unfinished)
         if args.format != "json" or args.figures:
-            check_out_dir(args.out, runset)
+            check_out_dir(args.out, runset, *([timing] if timing else []))
     except (FileNotFoundError, ValueError) as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         return 2
-    tables = build_all(runset, flops_fn=flops_fn)
+    tables = build_all(runset, flops_fn=flops_fn, timing=timing)
     mixed = sorted({n for t in tables for n in t.footnotes if n.startswith(MIXED_PREFIX)})
     for text in mixed:
         print(f"{parser.prog}: warning: a cell {text}", file=sys.stderr)
@@ -131,7 +158,11 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
 
     if args.format == "json":
         payload = {"runs_root": str(runset.root), "runs": _runs_json(runset)}
-        payload["skipped"] = [{"path": str(p), "reason": why} for p, why in runset.skipped]
+        if timing is not None:
+            payload["timing_runs_root"] = str(timing.root)
+            payload["timing_runs"] = _runs_json(timing)
+        skipped = runset.skipped + ([] if timing is None else timing.skipped)
+        payload["skipped"] = [{"path": str(p), "reason": why} for p, why in skipped]
         payload["tables"] = [render.to_json_dict(t) for t in tables]
         payload["figures"] = [str(p) for p in figures]
         json.dump(payload, sys.stdout, indent=1, ensure_ascii=False, allow_nan=False)
@@ -144,7 +175,7 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
     for t in tables:
         written[t.key] = [render.write_table(t, args.out, f) for f in fmts]
     (args.out / "README.md").write_text(
-        index_readme(runset, tables, written, figures, argv), encoding="utf-8"
+        index_readme(runset, tables, written, figures, argv, timing), encoding="utf-8"
     )
     n_files = sum(len(v) for v in written.values())
     print(

@@ -37,7 +37,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from deltaloco.config import INVOCATION_KEYS, UsageError, conf_dir, flatten, under, usable_device
 from deltaloco.models.terrain_model import COMPILE_MODES
-from deltaloco.provenance import device_name, git_commit
+from deltaloco.provenance import device_name, git_commit, machine_id
 from deltaloco.rl.logging import MetricsTable, read_status, record_segment, write_status
 from deltaloco.rl.runner import (
     DeltaRunner,
@@ -368,6 +368,7 @@ def _run_planned(
             "device_name": device_name(device),
             "commit": git_commit(),
             "host": socket.gethostname(),
+            "machine": machine_id(),
             "world_size": dist.world_size,
             "cuda_graph": str(cuda_graph if cuda_graph is not None else cfg.env.get("cuda_graph")),
         }

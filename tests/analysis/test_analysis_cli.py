@@ -65,3 +65,36 @@ def test_cli_refuses_to_write_into_runs_or_over_foreign_files(runs_root, tmp_pat
     assert cli.main(["--runs", str(runs_root), "--out", str(foreign)], flops_fn=_no_flops) == 2
     assert (foreign / "README.md").read_text() == "my notes\n"
     assert not list(foreign.glob("table_*"))
+
+
+def test_cli_times_the_efficiency_table_from_timing_runs(runs_root, tmp_path, capsys):
+    from analysis_runs import make_run, metrics_frame
+
+    timing = tmp_path / "timing"
+    for name, enc, sec in (("t-ame", "ame", 6.0), ("t-delta", "delta", 2.0)):
+        seg = {"first_iteration": 0, "device_name": "NVIDIA H100", "machine": "boot-1"}
+        make_run(
+            timing,
+            name,
+            encoder=enc,
+            metrics=metrics_frame([0.0], plain_time=sec),
+            status={"segments": [seg]},
+        )
+    out = tmp_path / "out"
+    args = ["--runs", str(runs_root), "--timing-runs", str(timing), "--out", str(out), "--format", "json"]
+    assert cli.main(args, flops_fn=_no_flops) == 0
+    payload = json.loads(capsys.readouterr().out)
+    cells = {
+        (c["row"], c["column"]): c for t in payload["tables"] for c in t["cells"] if t["key"] == "efficiency"
+    }
+    assert cells[("DELTA 26x16", "iter_time_s")]["mean"] == 2.0  # the timing run's, not runs_root's 3 s
+    assert cells[("DELTA 26x16", "relative_speed")]["mean"] == 3.0
+    assert {r["name"] for r in payload["timing_runs"]} == {"t-ame", "t-delta"}
+    sims = [c for t in payload["tables"] for c in t["cells"] if t["key"] == "sim"]
+    assert (
+        next(c for c in sims if c["row"] == "DELTA" and c["column"] == "iters_to_90")["n"] == 2
+    )  # runs_root's
+    assert cli.main(args[:-2] + ["--format", "md"], flops_fn=_no_flops) == 0
+    assert "Runs timed for the efficiency table" in (out / "README.md").read_text()
+    # --out inside the timing runs is refused like --out inside --runs
+    assert cli.main(args[:4] + ["--out", str(timing / "t")], flops_fn=_no_flops) == 2

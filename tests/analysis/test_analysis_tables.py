@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -64,14 +65,63 @@ def test_partial_nc_counts_converged_seeds_only(tmp_path):
     assert cell.display() == "150 (n=1) [1/2 N/C]"
 
 
+def _on_machine(run_dir, machine, card="NVIDIA H100"):
+    """Give a hand-made run one recorded process on ``machine`` (a boot id)."""
+    status = json.loads((run_dir / "status.json").read_text())
+    status["segments"] = [{"first_iteration": 0, "device_name": card, "machine": machine}]
+    (run_dir / "status.json").write_text(json.dumps(status))
+
+
 def test_efficiency_iteration_time_and_relative_speed(runs_root):
     t = build_efficiency(load_runs(runs_root), flops_fn=_no_flops)
     it = t.cell("DELTA 26x16", "iter_time_s")  # plain iterations take 2 s and 4 s
     assert (it.mean, it.n) == (pytest.approx(3.0), 2)
+    # no machine ids in these status.json files: their times are shown, but never divided
+    rel = t.cell("DELTA 26x16", "relative_speed")
+    assert rel.display().startswith("—")
+    assert any("timed on one machine" in t.footnotes[k - 1] for k in rel.notes)
+    for run in ("delta-26x16-standard-s0", "delta-26x16-standard-s1", "ame-26x16-standard-s0"):
+        _on_machine(runs_root / run, "boot-a")
+    t = build_efficiency(load_runs(runs_root), flops_fn=_no_flops)
     assert t.cell("AME 26x16", "relative_speed").mean == pytest.approx(1.0)
-    assert t.cell("DELTA 26x16", "relative_speed").mean == pytest.approx(8.0 / 3.0)
+    rel = t.cell("DELTA 26x16", "relative_speed")  # AME's 8 s over the DELTA seeds' mean 3 s
+    assert (rel.mean, rel.n) == (pytest.approx(8.0 / 3.0), 2)
     assert t.cell("AME 26x16", "flops_m").display().startswith("—")
     assert t.cell("DELTA 41x25", "relative_speed").display().startswith("—")
+
+
+def test_relative_speed_divides_times_of_one_machine_only(tmp_path):
+    # Machine a: AME 8 s, DELTA 2 s (4x). Machine b, 1.5x slower: AME 12 s, DELTA 3 s (4x again).
+    # Machine c timed only a DELTA run (1 s): no AME beside it, so it enters no ratio.
+    arms = [("ame_a", "ame", 8.0, "a"), ("delta_a", "delta", 2.0, "a"), ("ame_b", "ame", 12.0, "b")]
+    arms += [("delta_b", "delta", 3.0, "b"), ("delta_c", "delta", 1.0, "c")]
+    for seed, (name, enc, sec, machine) in enumerate(arms):
+        _on_machine(
+            make_run(tmp_path, name, encoder=enc, seed=seed, metrics=metrics_frame([0.5], plain_time=sec)),
+            machine,
+        )
+    t = build_efficiency(load_runs(tmp_path), flops_fn=_no_flops)
+    rel = t.cell("DELTA 26x16", "relative_speed")
+    # pooled across machines this would be 10 / 2 = 5x; per machine it is 4x on both
+    assert (rel.mean, rel.std, rel.n) == (pytest.approx(4.0), pytest.approx(0.0), 2)
+    assert any("over 2 machines" in t.footnotes[k - 1] for k in rel.notes)
+    assert t.cell("DELTA 26x16", "iter_time_s").mean == pytest.approx(2.0)  # times still pool: (2+3+1)/3
+
+
+def test_each_process_first_iteration_is_warm_up(tmp_path):
+    metrics = metrics_frame([0.5, 0.5])  # plain iterations 2 s
+    metrics.loc[metrics["iteration"].isin([1, 51]), "time_iter_s"] = 30.0  # graph capture after a start
+    # iteration 1 follows a checkpointed iteration 0, so it is no process's first: it stays
+    segments = [
+        {"first_iteration": 0, "last_iteration": 50, "device_name": "X", "machine": "m"},
+        {"first_iteration": 51, "device_name": "X", "machine": "m"},
+    ]
+    make_run(tmp_path, "r", encoder="delta", metrics=metrics, status={"segments": segments})
+    (run,) = load_runs(tmp_path).runs
+    assert 51 not in set(run.timed.rows["iteration"]) and 1 in set(run.timed.rows["iteration"])
+    plain = 100 - 2 - 1 - 1  # 2 evaluated, 1 checkpointed (iteration 0), iteration 51 warm-up
+    t = build_efficiency(load_runs(tmp_path), flops_fn=_no_flops)
+    assert t.cell("DELTA 26x16", "iter_time_s").mean == pytest.approx((30 + (plain - 1) * 2) / plain)
 
 
 @pytest.mark.parametrize(
@@ -92,7 +142,8 @@ def test_efficiency_times_a_resumed_run_on_its_last_card_only(tmp_path, first_se
     t = build_efficiency(load_runs(tmp_path), flops_fn=_no_flops)
     cell = t.cell("DELTA 26x16", "iter_time_s")
     assert cell.mean == pytest.approx(2.0)
-    assert any("50 of 100 iterations trained on NVIDIA H100" in t.footnotes[k - 1] for k in cell.notes)
+    (note,) = [t.footnotes[k - 1] for k in cell.notes if "processes" in t.footnotes[k - 1]]
+    assert "1 of its 2 processes, those trained on NVIDIA H100" in note and "(49 of 100 iterations)" in note
     # without segments every iteration counts: 48 plain ones of 10 s (0 checkpoints, 49 evaluates) and 49 of 2 s
     make_run(tmp_path / "old", "r", encoder="delta", metrics=metrics)
     assert build_efficiency(load_runs(tmp_path / "old"), flops_fn=_no_flops).cell(

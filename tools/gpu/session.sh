@@ -8,6 +8,10 @@
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
 #   bash tools/gpu/session.sh probe  <commit> <s>  # physics trace, encoder bench, env graphs at 4096, njmax, profile in <s>
 #   bash tools/gpu/session.sh benchtrain <commit> <s>  # env + encoder bench, then resume with the rest of <s>
+#   bash tools/gpu/session.sh timing <commit> <s per arm> [hydra overrides...]  # Table III's timing runs:
+#     short runs of each TIMING_ARMS entry (default "ame:std delta:std ame:high delta:high"), one after
+#     another in this call, TIMING_ITERS iterations each (default 12), seed TIMING_SEED (0), TIMING_ENVS
+#     envs (4096), under runs/gpu-timing/; copied to $OUT/timing/<name>/ (docs/tables.md "Timing runs")
 #     (BENCH_MODES="physics step": env modes to bench; BENCH_ENCODERS=0: skip the encoder bench;
 #      PROFILE_ENCODER=1: profile DELTA's training step first and resume compiled if that is >= 1.3x faster)
 # Everything worth keeping is copied under $OUT (bench/ and run/).
@@ -79,6 +83,22 @@ elif [[ $mode == profile || $mode == probe ]]; then
     | tee "$out/bench/profile.txt"
   ls -la "$out"/*
   exit 0
+elif [[ $mode == timing ]]; then
+  nvidia-smi -L
+  envs=${TIMING_ENVS:-4096} seed=${TIMING_SEED:-0}
+  for arm in ${TIMING_ARMS:-ame:std delta:std ame:high delta:high}; do
+    enc=${arm%%:*} map=${arm##*:}
+    name=timing-$enc-$map-${envs}env-s$seed
+    echo "== $name"
+    python -m deltaloco.train encoder="$enc" map="$map" env.num_envs="$envs" env.cuda_graph=physics \
+      seed="$seed" train.runs_dir=runs/gpu-timing train.run_name="$name" \
+      train.max_iterations="${TIMING_ITERS:-12}" train.max_wall_s="$train_s" train.eval_interval=100000 \
+      train.runner.save_interval=100000 train.print_every=1 "${@:4}" 2>&1 | grep -v "^Module" | tail -4
+    mkdir -p "$out/timing/$name"
+    for f in metrics.csv status.json config.yaml; do cp "runs/gpu-timing/$name/$f" "$out/timing/$name/"; done
+  done
+  ls -la "$out"/timing/*
+  exit 0
 elif [[ $mode == resume ]]; then
   python -m deltaloco.train resume=$run train.max_wall_s="$train_s" "${@:4}" 2>&1 | grep -v "^Module"
 elif [[ $mode == benchtrain ]]; then
@@ -110,7 +130,7 @@ elif [[ $mode == benchtrain ]]; then
     echo "no time left to resume ($left s); fastest env.cuda_graph: $graph"
   fi
 else
-  echo "unknown mode '$mode'; valid: first bench train resume benchtrain profile probe" >&2
+  echo "unknown mode '$mode'; valid: first bench train resume benchtrain timing profile probe" >&2
   exit 2
 fi
 for f in metrics.csv status.json config.yaml; do cp "$run/$f" "$out/run/" 2>/dev/null; done

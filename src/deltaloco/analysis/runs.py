@@ -20,7 +20,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
@@ -146,6 +146,15 @@ def curriculum_name(cfg: DictConfig) -> str:
     return CURRICULUM_ALIASES.get(str(name), str(name))
 
 
+class Timed(NamedTuple):
+    """:attr:`Run.timed`: metrics rows whose ``time_iter_s`` compare, where they ran, and a note."""
+
+    rows: pd.DataFrame
+    card: str | None
+    note: str | None  # how many iterations were kept, when some were left out
+    machine: str | None  # the boot they ran in (provenance.machine_id), None when not recorded
+
+
 @dataclass
 class Run:
     """One loaded run directory."""
@@ -196,19 +205,24 @@ class Run:
         return None if val is None else int(val)
 
     @functools.cached_property
-    def timed(self) -> tuple[pd.DataFrame, str | None, str | None]:
-        """``(metrics rows, card, note)`` whose wall-clock times compare: timings only compare on one card.
+    def timed(self) -> Timed:
+        """The metrics rows whose wall-clock times compare, and the card and machine they ran on.
 
-        Without ``status.json`` ``segments`` every row and :attr:`device`. With them, the rows trained on
-        the card of the last segment, leaving out a ``reconstructed`` segment (its card is only that of
-        the last process before segments existed) when a recorded one exists on that card; ``note`` says
-        how many iterations were kept when some were left out (else None).
+        Without ``status.json`` ``segments``: every row and :attr:`device`, machine unknown. With them:
+        the rows trained on the card of the last segment and, when that segment names its machine (a
+        boot, :func:`deltaloco.provenance.machine_id`), on that machine only; a ``reconstructed``
+        segment (its card is only that of the last process before segments existed) is left out when a
+        recorded one exists on that card. Each kept segment's first iteration is left out too: it
+        compiles kernels and captures CUDA graphs (2-27 s where a plain iteration takes 1.5-2.5 s).
+        ``note`` says which were kept when some segments were left out (else None).
         """
         segments = self.status.get("segments") or []
         if not segments or "iteration" not in self.metrics:
-            return self.metrics, self.device, None
-        card = segments[-1].get("device_name")
+            return Timed(self.metrics, self.device, None, None)
+        card, machine = segments[-1].get("device_name"), segments[-1].get("machine")
         on_card = [g for g in segments if g.get("device_name") == card]
+        if machine:
+            on_card = [g for g in on_card if g.get("machine") == machine]
         recorded = [g for g in on_card if not g.get("reconstructed")]
         keep = recorded or on_card
         end = int(self.status.get("iteration", self.metrics["iteration"].max()))
@@ -216,15 +230,17 @@ class Run:
         mask = pd.Series(False, index=self.metrics.index)
         for g in keep:
             last = g.get("last_iteration")
-            mask |= (it >= int(g["first_iteration"])) & (it <= (end if last is None else int(last)))
+            mask |= (it > int(g["first_iteration"])) & (it <= (end if last is None else int(last)))
         rows = self.metrics[mask]
         note = None
-        if len(rows) < len(self.metrics):
+        if len(keep) < len(segments):
+            where = card + (f" (machine {machine[:8]})" if machine else "")
             note = (
-                f"{self.name}: timed over the {len(rows)} of {len(self.metrics)} iterations trained on {card}"
+                f"{self.name}: timed over {len(keep)} of its {len(segments)} processes, those trained on {where}"
                 + (" in recorded segments" if recorded and len(recorded) < len(on_card) else "")
+                + f" ({len(rows)} of {len(self.metrics)} iterations)"
             )
-        return rows, card, note
+        return Timed(rows, card, note, machine)
 
     @functools.cached_property
     def latest_evals(self) -> pd.DataFrame:

@@ -283,6 +283,30 @@ def _timing_runs(table: Table, runs: Sequence[Run], envs: int | None) -> tuple[l
     return kept, [table.note(text)]
 
 
+def _times_by_machine(runs: Sequence[Run]) -> dict[str, list[float]]:
+    """Mean iteration time [s] of each run, grouped by the machine it was timed on (runs whose
+    machine is not recorded are left out: their times cannot be divided by another run's)."""
+    out: dict[str, list[float]] = {}
+    for r in runs:
+        t = agg.mean_iteration_time(r.timed.rows)
+        if r.timed.machine and np.isfinite(t):
+            out.setdefault(r.timed.machine, []).append(t)
+    return out
+
+
+def relative_speed(base: Sequence[Run], runs: Sequence[Run]) -> tuple[agg.SeedStats, int]:
+    """``(speed, runs used)``: on each machine that timed runs of both sets, the ratio of the seed means
+    of ``base``'s and ``runs``' mean iteration times; mean ± sample std of that ratio over machines.
+
+    Times of one card in two leases differ by 1.5x for the same run, so a ratio is only taken
+    between runs timed on one machine (:attr:`Run.timed` ``machine``), never across machines.
+    """
+    b, r = _times_by_machine(base), _times_by_machine(runs)
+    both = sorted(set(b) & set(r))
+    ratios = [float(np.mean(b[m]) / np.mean(r[m])) for m in both]
+    return agg.seed_stats(ratios), sum(len(r[m]) for m in both)
+
+
 def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Table:
     cols = [
         Column("flops_m", "Encoder FLOPs", "M"),
@@ -292,8 +316,7 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
     t = Table("efficiency", "Encoder FLOPs and wall-clock training efficiency", "Encoder / map", [], cols)
     envs = timing_env_count(runset.runs)
     base_runs, _ = _timing_runs(t, runset.select(encoder="AME", map_tag=STD_MAP), envs)
-    base = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in base_runs)
-    devices = sorted({r.timed[1] for r in runset.runs if r.timed[1]})
+    devices = sorted({r.timed.card for r in runset.runs if r.timed.card})
     for map_tag in (STD_MAP, HIGH_MAP):
         for enc in ("AME", "DELTA"):
             row = f"{enc} {map_tag}"
@@ -312,7 +335,7 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
             t.cells[(row, "iter_time_s")] = ic = seed_cell(
                 t,
                 timing,
-                lambda r: (agg.mean_iteration_time(r.timed[0]), r.timed[2]),
+                lambda r: (agg.mean_iteration_time(r.timed.rows), r.timed.note),
                 what=what,
                 paper_value=pv["iter_time_s"],
                 scale=1.0,
@@ -320,19 +343,29 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
             )
             ic.notes[:0] = left_out
             rc = Cell(paper=pv["relative_speed"], decimals=2, notes=list(left_out))
-            it = agg.seed_stats(agg.mean_iteration_time(r.timed[0]) for r in timing)
-            if it.n and base.n:
-                rc.mean, rc.n = base.mean / it.mean, it.n
+            speed, used = relative_speed(base_runs, timing)
+            if speed.n:
+                rc.mean, rc.std, rc.n = speed.mean, speed.std, used
+                if speed.n > 1:
+                    rc.notes.append(t.note(f"{what}: mean ± std of the ratio over {speed.n} machines"))
+            elif base_runs and timing:
+                rc.notes.append(
+                    t.note(
+                        f"relative speed needs AME {STD_MAP} (the reference) and {what} timed on one machine; "
+                        "these runs were not (or predate machine ids in status.json)"
+                    )
+                )
             else:
                 rc.notes.append(
                     t.note(f"relative speed needs timed runs of AME {STD_MAP} (the reference) and {what}")
                 )
             t.cells[(row, "relative_speed")] = rc
     t.note(
-        "Mean iteration time excludes iterations that evaluated or checkpointed; relative speed is "
-        f"mean iteration time of AME {STD_MAP} over that of the row (ratio of seed means). Runs of any "
-        "curriculum are pooled; a run resumed on several cards is timed on its last card only. Paper: RaiSim "
-        "on an RTX 4060; ours on: " + (", ".join(devices) or "unknown")
+        "Mean iteration time excludes iterations that evaluated or checkpointed and each process's first "
+        f"(warm-up) iteration; relative speed is mean iteration time of AME {STD_MAP} over that of the row "
+        "(ratio of seed means), taken only between runs timed on one machine (n: the row's runs). Runs of "
+        "any curriculum are pooled; a run resumed on several cards or machines is timed on its last one "
+        "only. Paper: RaiSim on an RTX 4060; ours on: " + (", ".join(devices) or "unknown")
     )
     return t
 
@@ -436,12 +469,15 @@ def build_ablation(runset: RunSet) -> Table:
     return t
 
 
-def build_all(runset: RunSet, *, flops_fn: FlopsFn = default_flops_fn) -> list[Table]:
-    """Every table, in the paper's order of the result tables, settings last."""
+def build_all(
+    runset: RunSet, *, flops_fn: FlopsFn = default_flops_fn, timing: RunSet | None = None
+) -> list[Table]:
+    """Every table, in the paper's order of the result tables, settings last; the efficiency table
+    from ``timing`` when given (runs trained to be timed side by side), else from ``runset``."""
     return [
         build_sim(runset),
         build_fine(runset),
-        build_efficiency(runset, flops_fn=flops_fn),
+        build_efficiency(runset if timing is None else timing, flops_fn=flops_fn),
         build_generalization(runset),
         build_ablation(runset),
         settings.build_settings(runset),

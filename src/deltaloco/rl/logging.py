@@ -165,7 +165,7 @@ def progress_line(row: Mapping[str, Any], total: int, eta: timedelta, terrain_ty
     return " | ".join(parts)
 
 
-SEGMENT_KEYS = ("device", "device_name", "commit", "host", "world_size", "cuda_graph")
+SEGMENT_KEYS = ("device", "device_name", "commit", "host", "machine", "world_size", "cuda_graph")
 """What ``status.json`` records per process that trained a run (its top-level copies are the latest's)."""
 
 
