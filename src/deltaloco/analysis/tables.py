@@ -356,8 +356,9 @@ def build_efficiency(runset: RunSet, flops_fn: FlopsFn = default_flops_fn) -> Ta
                     )
                 )
             else:
+                rest = "" if (enc, map_tag) == ("AME", STD_MAP) else f" and {what}"
                 rc.notes.append(
-                    t.note(f"relative speed needs timed runs of AME {STD_MAP} (the reference) and {what}")
+                    t.note(f"relative speed needs timed runs of AME {STD_MAP} (the reference){rest}")
                 )
             t.cells[(row, "relative_speed")] = rc
     t.note(
