@@ -70,6 +70,11 @@ def _runs_json(runset: RunSet) -> list[dict]:
     ]
 
 
+def _skipped(runset: RunSet, timing: RunSet | None) -> list:
+    """``(path, reason)`` of every run folder skipped under ``--runs`` and ``--timing-runs``."""
+    return runset.skipped + ([] if timing is None else timing.skipped)
+
+
 def _runs_rows(runset: RunSet) -> list[str]:
     lines = ["| run | encoder | map | curriculum | seed | state | iterations trained | commit | device |"]
     lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -107,7 +112,7 @@ def index_readme(
     lines += ["", "## Runs used", ""] + _runs_rows(runset)
     if timing is not None:
         lines += ["", f"## Runs timed for the efficiency table (`{timing.root}`)", ""] + _runs_rows(timing)
-    skipped = runset.skipped + ([] if timing is None else timing.skipped)
+    skipped = _skipped(runset, timing)
     if skipped:
         lines += ["", "## Runs skipped", "", "| path | reason |", "| --- | --- |"]
         lines += [f"| {p} | {render.md_escape(why)} |" for p, why in skipped]
@@ -161,8 +166,7 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
         if timing is not None:
             payload["timing_runs_root"] = str(timing.root)
             payload["timing_runs"] = _runs_json(timing)
-        skipped = runset.skipped + ([] if timing is None else timing.skipped)
-        payload["skipped"] = [{"path": str(p), "reason": why} for p, why in skipped]
+        payload["skipped"] = [{"path": str(p), "reason": why} for p, why in _skipped(runset, timing)]
         payload["tables"] = [render.to_json_dict(t) for t in tables]
         payload["figures"] = [str(p) for p in figures]
         json.dump(payload, sys.stdout, indent=1, ensure_ascii=False, allow_nan=False)
