@@ -1,4 +1,5 @@
-"""Every command-line tool answers a run directory that does not exist the same way: one line
+"""Every command-line tool answers a run directory that does not exist, or one whose checkpoint does not
+load (a truncated ``model_<it>.pt`` of an interrupted run), the same way: one line
 ``python -m <module>: error: <message naming the path>`` on stderr and exit status 2, no traceback.
 A GPU-only tool run without CUDA answers the same way (exit status 2, no traceback)."""
 
@@ -48,3 +49,46 @@ def test_gpu_profiler_on_a_cpu_says_it_needs_cuda():
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr
     assert "needs a CUDA device" in done.stderr and "Traceback" not in done.stderr
+
+
+# The tools that load a checkpoint (tables and compare read no checkpoint).
+LOADERS = {
+    "deltaloco.evaluate": lambda run, out: [run, "--out", out],
+    "deltaloco.export": lambda run, out: [run, "--out", out],
+    "deltaloco.play": lambda run, out: [run, "--out", out],
+    "deltaloco.analysis.episodes": lambda run, out: [run, "--out", out],
+    "deltaloco.analysis.gradients": lambda run, out: [run, "--out", out],
+    "deltaloco.analysis.run_summary": lambda run, out: [run, "--out", out],
+}
+
+
+@pytest.fixture(scope="module")
+def truncated_run(tmp_path_factory) -> Path:
+    """A run directory whose only checkpoint was cut off while it was written."""
+    from deltaloco.config import compose
+    from deltaloco.rundir import RunDir, build_actor
+
+    cfg = compose(["encoder=mlp"])
+    run = RunDir(tmp_path_factory.mktemp("truncated") / "run")
+    status = run.create(cfg)
+    row = {"iteration": 0, "env_steps": 96, "time_iter_s": 1.0, "evaluated": False, "checkpointed": True}
+    run.metrics_table().append(row)
+    status["iteration"] = 0
+    run.mark(status, "interrupted")
+    run.checkpoint_dir.mkdir()
+    torch.save({"actor_state_dict": build_actor(cfg).state_dict(), "iter": 0}, run.checkpoint_path(0))
+    data = run.checkpoint_path(0).read_bytes()
+    run.checkpoint_path(0).write_bytes(data[: len(data) // 2])
+    return run.path
+
+
+@pytest.mark.parametrize("module", sorted(LOADERS))
+def test_a_checkpoint_that_does_not_load_is_one_line(module, truncated_run, tmp_path, capsys):
+    out = str(tmp_path / "out")
+    status = _status(importlib.import_module(module).main, LOADERS[module](str(truncated_run), out))
+    err = capsys.readouterr().err
+    assert status == 2, err
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith(f"python -m {module}: error: checkpoint ")
+    assert "model_0.pt cannot be loaded (" in lines[-1] and "Traceback" not in err
+    assert not any(tmp_path.iterdir())  # nothing written

@@ -1,5 +1,6 @@
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -7,10 +8,11 @@ import pandas as pd
 import pytest
 import torch
 
+import deltaloco.train as train_module
 from deltaloco.config import UsageError, compose
 from deltaloco.provenance import machine_id
-from deltaloco.rl.logging import write_status
-from deltaloco.train import rsl_rl_config, run_name, train, unique_run_dir
+from deltaloco.rundir import CheckpointError, RunDir, write_status
+from deltaloco.train import Interrupted, rsl_rl_config, run_name, train, unique_run_dir
 
 
 def test_run_name_and_unique_dirs(tmp_path):
@@ -64,6 +66,77 @@ def test_cli_prints_a_usage_error_without_traceback(tmp_path):
     assert not missing.exists()
 
 
+def _no_simulator(*args, **kwargs):
+    raise AssertionError("the simulator was built")
+
+
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ("env.num_envs=0", "env.num_envs=0: must be an int >= 1 or null"),
+        ("env.num_envs=1.5", "env.num_envs=1.5: must be an int >= 1 or null"),
+        ("map.rows=0", "map.rows=0: must be an int >= 2"),
+        ("map.length_x=0.5", "encoder=delta cannot take map.rows=26 map.cols=16 map.length_x=0.5"),
+        ("train.max_iterations=abc", "train.max_iterations='abc': must be an int >= 1"),
+        ("train.eval_interval=0", "train.eval_interval=0: must be an int >= 1"),
+        ("train.runner.save_interval=-5", "train.runner.save_interval=-5: must be an int >= 1"),
+        ("train.max_wall_s=0", "train.max_wall_s=0: must be a number > 0 [s] or null"),
+        ("env.cuda_graph=yes", "env.cuda_graph='yes': valid values: off, physics, step"),
+        ("device=mps", "device='mps': deltaloco trains on cpu or cuda"),
+    ],
+)
+def test_bad_values_fail_before_the_simulator_is_built(tmp_path, monkeypatch, override, message):
+    monkeypatch.setattr(train_module, "build_env", _no_simulator)
+    runs = tmp_path / "runs"
+    with pytest.raises(UsageError, match=re.escape(message)) as err:
+        train(compose([f"train.runs_dir={runs}", override]), choices={"encoder": "delta"})
+    assert "\n" not in str(err.value)
+    assert not runs.exists()  # no run folder
+
+
+def test_cli_bad_value_is_one_line_exit_2_and_writes_nothing(tmp_path):
+    """No run folder, and no Hydra outputs/<date>/<time>/ either (the run folder holds Hydra's record)."""
+    done = subprocess.run(
+        [sys.executable, "-m", "deltaloco.train", "env.num_envs=0", f"train.runs_dir={tmp_path / 'runs'}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        "python -m deltaloco.train: error: env.num_envs=0: must be an int >= 1 or null "
+        "(null: env.num_envs_cpu / env.num_envs_cuda)"
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_while_the_scene_is_built_leaves_nothing(tmp_path, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_module, "build_env", interrupted)
+    with pytest.raises(Interrupted, match="interrupted before training started: nothing was written"):
+        train(compose([f"train.runs_dir={tmp_path / 'runs'}", "encoder=mlp"]))
+    assert not (tmp_path / "runs").exists()
+
+
+def test_resume_with_no_checkpoint_that_loads_is_one_line_and_changes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(train_module, "build_env", _no_simulator)
+    run = RunDir(tmp_path / "run")
+    status = run.create(compose(["encoder=mlp"]))
+    run.mark(status, "stopped")
+    run.checkpoint_dir.mkdir()
+    run.checkpoint_path(0).write_bytes(b"PK\x03\x04 truncated")
+    before = run.status_path.read_bytes()
+    with pytest.raises(
+        CheckpointError, match=r"resume=.*no checkpoint of .* loads: checkpoint .*model_0\.pt"
+    ):
+        train(compose([f"resume={run.path}"]))
+    assert run.status_path.read_bytes() == before
+
+
 def _env_ready() -> bool:
     try:
         from deltaloco import envs
@@ -101,8 +174,12 @@ def _check_metrics(run_dir, iterations):
 @needs_env
 @pytest.mark.slow
 @pytest.mark.parametrize("encoder", ["mlp", "ame", "delta"])
-def test_two_iteration_training(tmp_path, encoder):
+def test_two_iteration_training(tmp_path, encoder, capsys):
     run_dir = train(_smoke(tmp_path, f"encoder={encoder}"), choices={"encoder": encoder})
+    out = capsys.readouterr().out
+    assert "Actor Model:" not in out and "Module " not in out  # rsl-rl's model printout, warp's loads
+    assert f"finished: {run_dir}: finished, 2 iterations, checkpoints/model_1.pt" in out
+    assert f"python -m deltaloco.evaluate {run_dir}" in out.splitlines()[-3]  # the last lines: what next
     assert run_dir.name == f"{encoder}-26x16-standard-s0"
     _check_metrics(run_dir, 2)
     assert sorted(p.name for p in (run_dir / "checkpoints").glob("*.pt")) == ["model_0.pt", "model_1.pt"]
@@ -135,7 +212,7 @@ def test_same_seed_trains_the_same_run_on_the_cpu(tmp_path):
 
 @needs_env
 @pytest.mark.slow
-def test_resume_continues_after_latest_checkpoint(tmp_path, monkeypatch):
+def test_resume_continues_after_the_newest_checkpoint_that_loads(tmp_path, monkeypatch, capsys):
     from deltaloco.envs.locomotion_env import LocomotionEnv
 
     phases = []
@@ -145,18 +222,35 @@ def test_resume_continues_after_latest_checkpoint(tmp_path, monkeypatch):
     )
     run_dir = train(_smoke(tmp_path, "encoder=mlp", "train.max_iterations=3"))
     assert phases == []  # a new run with init_at_random_ep_len=false starts every episode at step 0
-    # emulate a crash after iteration 1's checkpoint: the last checkpoint and the final state are lost
-    (run_dir / "checkpoints" / "model_2.pt").unlink()
+    # emulate a crash while iteration 2's checkpoint was written: it is truncated, the final state lost
+    last = run_dir / "checkpoints" / "model_2.pt"
+    last.write_bytes(last.read_bytes()[:1000])
     status = json.loads((run_dir / "status.json").read_text())
     write_status(run_dir / "status.json", {**status, "state": "running"})
+    # Ctrl-C while the resume builds its scene: nothing is recorded (no new segment, metrics kept)
+    before = {name: (run_dir / name).read_bytes() for name in ("status.json", "metrics.csv")}
+    real_build = train_module.build_env
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_module, "build_env", interrupted)
+    with pytest.raises(Interrupted, match=f"{run_dir} is unchanged"):
+        train(compose([f"resume={run_dir}"]))
+    assert {name: (run_dir / name).read_bytes() for name in before} == before
+    monkeypatch.setattr(train_module, "build_env", real_build)
     resumed = train(compose([f"resume={run_dir}"]))
     assert resumed == run_dir
+    out = capsys.readouterr().out
+    assert re.search(r"skipping checkpoints/model_2.pt of .*: checkpoint .*model_2.pt cannot be loaded", out)
+    assert "resuming from checkpoints/model_1.pt, the newest checkpoint that loads" in out
     assert phases == [1]  # the resumed envs' episodes are desynchronised, as in the run it continues
     df = _check_metrics(run_dir, 3)
     assert df["env_steps"].is_monotonic_increasing
     final = json.loads((run_dir / "status.json").read_text())
-    assert final["state"] == "finished"
-    assert (run_dir / "checkpoints" / "model_2.pt").is_file()
+    assert final["state"] == "finished" and final["resumed_from"] == "checkpoints/model_1.pt"
+    assert [s["file"] for s in final["skipped_checkpoints"]] == ["checkpoints/model_2.pt"]
+    torch.load(run_dir / "checkpoints" / "model_2.pt", weights_only=False)  # written again, whole
     # both processes are on record: the first trained 0..1 (its iteration 2 was lost), the resume 2..
     segments = final["segments"]
     assert [(seg["first_iteration"], seg.get("last_iteration")) for seg in segments] == [(0, 1), (2, None)]
@@ -165,7 +259,7 @@ def test_resume_continues_after_latest_checkpoint(tmp_path, monkeypatch):
 
 
 def test_segments_keep_every_machine_and_drop_discarded_stretches():
-    from deltaloco.rl.logging import record_segment
+    from deltaloco.rundir import record_segment
 
     # a status.json from before segments existed: its fields become segment 0
     status = {"commit": "aaa", "device_name": "H200", "device": "cuda", "started": "t0", "iteration": 15}
@@ -266,3 +360,29 @@ def test_ctrl_c_checkpoints_the_iteration_and_the_run_resumes(tmp_path, monkeypa
     assert train(compose([f"resume={run_dir}"])) == run_dir
     _check_metrics(run_dir, 4)
     assert json.loads((run_dir / "status.json").read_text())["state"] == "finished"
+
+
+@needs_env
+@pytest.mark.slow
+def test_a_run_that_fails_leaves_a_truthful_folder(tmp_path, monkeypatch):
+    """Before its first iteration a new run leaves nothing behind; after it, the folder says failed."""
+    from deltaloco.rl.runner import RunLogger
+
+    original = RunLogger.log
+
+    def log(self, it, *args, **kwargs):
+        if it == fail_at:
+            raise RuntimeError(f"boom at {it}")
+        return original(self, it, *args, **kwargs)
+
+    monkeypatch.setattr(RunLogger, "log", log)
+    fail_at = 0
+    with pytest.raises(RuntimeError, match="boom at 0"):
+        train(_smoke(tmp_path, "encoder=mlp", "train.run_name=early"))
+    assert not (tmp_path / "early").exists()
+    fail_at = 1
+    with pytest.raises(RuntimeError, match="boom at 1"):
+        train(_smoke(tmp_path, "encoder=mlp", "train.run_name=late"))
+    status = json.loads((tmp_path / "late" / "status.json").read_text())
+    assert status["state"] == "failed" and status["error"] == "RuntimeError: boom at 1"
+    assert status["iteration"] == 0 and (tmp_path / "late" / "checkpoints" / "model_0.pt").is_file()

@@ -17,6 +17,7 @@ train:
     _target_: deltaloco.envs.locomotion_env.Stage10Evaluator
   max_wall_s: null            # [s] stop after the iteration that ends past this budget (checkpointed; resume=<run dir>)
   print_every: 1              # progress line every this many iterations
+  verbose: false              # true: also rsl-rl's model printout and warp's per-module load lines
   # torch.compile mode: null (eager), default, reduce-overhead, max-autotune (both replay CUDA graphs),
   # max-autotune-no-cudagraphs. Speed only: parameters and checkpoints are the same (docs/training.md).
   compile: null

@@ -27,6 +27,22 @@ def conf_dir() -> Path:
     return _REPO_CONF
 
 
+def load_eval_config(overrides: Sequence[str] = ()) -> DictConfig:
+    """``conf/evaluate/default.yaml`` with ``key=value`` dot-list overrides (a new config; nothing mutated)."""
+    base = OmegaConf.load(conf_dir() / "evaluate" / "default.yaml")
+    return OmegaConf.merge(base, OmegaConf.from_dotlist(list(overrides)))  # type: ignore[return-value]
+
+
+def rsl_rl_config(cfg: DictConfig) -> dict[str, Any]:
+    """The rsl-rl runner dict of a training config: ``train.runner`` plus the logger, resolved into plain
+    containers and deep-copied (rsl-rl pops keys out of what it is given)."""
+    import copy
+
+    train_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
+    train_cfg["logger"] = OmegaConf.to_container(cfg.logger, resolve=True)  # type: ignore[index]
+    return copy.deepcopy(train_cfg)  # type: ignore[return-value]
+
+
 def group_options(group: str) -> list[str]:
     """Names of the options of a config group, e.g. ``group_options("encoder") -> ["ame", "delta", ...]``."""
     return sorted(p.stem for p in (conf_dir() / group).glob("*.yaml"))
@@ -123,6 +139,7 @@ INVOCATION_KEYS = (
     "train.if_exists",
     "train.max_wall_s",
     "train.print_every",
+    "train.verbose",
     "train.compile",
     "train.compile_scope",
     "train.runner.algorithm.batch_buffers",

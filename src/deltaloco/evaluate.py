@@ -25,22 +25,13 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from deltaloco.analysis.runs import EVALS_OPTIONAL, EVALS_REQUIRED
-from deltaloco.config import conf_dir, resolve_device
+from deltaloco.config import load_eval_config, resolve_device
+from deltaloco.rundir import load_run_config, read_checkpoint
+
+__all__ = ["evaluate", "load_eval_config", "load_run_config", "main"]
 
 # The evals CSV schema belongs to the tables (deltaloco.analysis.runs); written in this order.
 EVAL_COLUMNS = EVALS_REQUIRED + EVALS_OPTIONAL
-
-
-def load_eval_config(overrides: Sequence[str] = ()) -> DictConfig:
-    """``conf/evaluate/default.yaml`` with ``key=value`` dot-list overrides (a new config; nothing mutated)."""
-    base = OmegaConf.load(conf_dir() / "evaluate" / "default.yaml")
-    return OmegaConf.merge(base, OmegaConf.from_dotlist(list(overrides)))  # type: ignore[return-value]
-
-
-def load_run_config(run_dir: Path, overrides: Sequence[str] = ()) -> DictConfig:
-    """The run's ``config.yaml`` with ``key=value`` evaluation overrides merged into a new config."""
-    cfg = OmegaConf.load(Path(run_dir) / "config.yaml")
-    return OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))  # type: ignore[return-value]
 
 
 def new_output_path(out_dir: Path, iteration: int, suffix: str = ".csv") -> Path:
@@ -104,6 +95,7 @@ def evaluate(
     from deltaloco.provenance import device_name, git_commit, utc_now
 
     ref = resolve_checkpoint(target, iteration=iteration)
+    read_checkpoint(ref.path)  # a checkpoint that does not load: one line (CheckpointError), in seconds
     ecfg = load_eval_config(eval_overrides)
     cfg = load_run_config(ref.run_dir, run_overrides)
     names = list(suites) if suites is not None else [str(s) for s in ecfg.run]

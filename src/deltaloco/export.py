@@ -27,10 +27,11 @@ from omegaconf import DictConfig, OmegaConf
 from deltaloco.config import ENCODER_DISPLAY_KEYS, ENCODER_EXECUTION_KEYS
 from deltaloco.deploy.onnx_export import DEFAULT_OPSET, INPUT_NAMES, OUTPUT_NAMES, export_onnx
 from deltaloco.deploy.parity import DEFAULT_TOLERANCE, ParityReport, check_parity
-from deltaloco.deploy.policy import DeployablePolicy, PolicySource, load_actor, resolve_source
+from deltaloco.deploy.policy import DeployablePolicy
 from deltaloco.deploy.torchscript_export import export_torchscript
 from deltaloco.obs_layout import JOINT_ORDER, MAP_CHANNELS, NUM_JOINTS, PROPRIO_DIM, PROPRIO_TERMS
 from deltaloco.provenance import device_name, git_commit, utc_now
+from deltaloco.rundir import Policy, RunDir, load_policy
 
 FILES = ("policy.onnx", "policy.pt", "policy.json")
 SIDECAR_VERSION = 1
@@ -62,10 +63,9 @@ def encoder_option(cfg: DictConfig, run_dir: Path | None = None) -> str:
     ``label`` and execution options such as ``sampler`` aside), else the class name."""
     from deltaloco.analysis.catalog import option_configs
 
-    if run_dir is not None and (run_dir / ".hydra" / "hydra.yaml").is_file():
-        choice = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra.runtime.choices.get("encoder")
-        if choice:
-            return str(choice)
+    choice = RunDir(run_dir).hydra_choice("encoder") if run_dir is not None else None
+    if choice:
+        return choice
     ignored = (*ENCODER_DISPLAY_KEYS, *ENCODER_EXECUTION_KEYS)
     mine = OmegaConf.to_container(cfg.encoder, resolve=True)
     mine = {k: v for k, v in mine.items() if k not in ignored}  # type: ignore[union-attr]
@@ -84,17 +84,14 @@ def _sha256(path: Path) -> str:
 
 
 def _training_commit(run_dir: Path) -> str | None:
-    status = run_dir / "status.json"
-    if status.is_file():
-        try:
-            return json.loads(status.read_text()).get("commit")
-        except json.JSONDecodeError:
-            return None
-    return None
+    try:
+        return RunDir(run_dir).status().get("commit")
+    except ValueError:  # a status.json that is not JSON says nothing about the commit
+        return None
 
 
 def sidecar(
-    source: PolicySource,
+    source: Policy,
     *,
     encoder: str,
     opset: int,
@@ -192,11 +189,11 @@ def export_policy(
         FileExistsError: ``out`` holds files and neither ``force`` nor ``stamp`` is set.
         RuntimeError: parity above ``tolerance`` (the message holds the report).
     """
-    source = resolve_source(path)
+    source = load_policy(path)
     target = _target_dir(
         Path(out) if out is not None else source.run_dir / "export", force=force, stamp=stamp
     )
-    actor = load_actor(source)
+    actor = source.actor
     policy = DeployablePolicy.from_actor(actor)
     encoder = encoder_option(source.cfg, source.run_dir)
     with tempfile.TemporaryDirectory(prefix="deltaloco-export-") as tmp:
@@ -272,10 +269,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = ap.parse_args(list(argv) if argv is not None else None)
 
     try:
-        source = resolve_source(args.source)
-    except FileNotFoundError as err:
+        run, ckpt = RunDir.locate(args.source)
+    except (FileNotFoundError, ValueError) as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
-    out = Path(args.out) if args.out else source.run_dir / "export"
+    out = Path(args.out) if args.out else run.path / "export"
     existing = out.exists() and all((out / f).is_file() for f in FILES)
     if args.latency and existing and not (args.force or args.stamp):
         print(f"[deltaloco.export] {out} already holds an export; timing it as it is (not re-exported)")
@@ -286,7 +283,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         except (FileExistsError, ValueError) as err:
             ap.exit(2, f"{ap.prog}: error: {err}\n")
         export_dir = result.out_dir
-        print(f"[deltaloco.export] {source.checkpoint} -> {export_dir}")
+        print(f"[deltaloco.export] {ckpt.path} -> {export_dir}")
         for name in FILES:
             print(f"  {export_dir / name}")
         print("parity with the PyTorch actor (random realistic observations):")

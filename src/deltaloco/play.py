@@ -21,7 +21,8 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.deploy.policy import DeployablePolicy, load_actor, resolve_source
+from deltaloco.deploy.policy import DeployablePolicy
+from deltaloco.rundir import load_policy
 
 POLICY_RATE_HZ = 100
 VALID_FPS = tuple(f for f in range(1, POLICY_RATE_HZ + 1) if POLICY_RATE_HZ % f == 0)
@@ -96,14 +97,17 @@ def play(
     overlay: bool = False,
     clean_obs: bool = False,
     width: int = 960,
+    verbose: bool = False,
 ) -> PlayResult:
     """Roll out the run's actor and write ``<out>/<name>.mp4`` and ``<name>.png`` (see module doc).
 
     ``seconds * fps`` frames are written, one every ``100 / fps`` policy steps. Episodes end as in
     training (failures, time-out); the time-out is raised to ``seconds`` (or the course time limit) so a
-    healthy rollout is not cut, and a failed env restarts at the tile's spawn pad.
+    healthy rollout is not cut, and a failed env restarts at the tile's spawn pad. ``verbose``: warp's
+    module-load lines too.
     """
     from deltaloco.config import resolve_device
+    from deltaloco.console import set_library_verbosity
     from deltaloco.envs import make_env
     from deltaloco.render import FrameState, LegKinematics, SceneRenderer, VideoWriter, contact_sheet
     from deltaloco.sim import RobotSpec
@@ -114,7 +118,7 @@ def play(
         raise ValueError(f"num_envs must be in 1..{MAX_ENVS} (one panel row each), got {num_envs}")
     if not seconds > 0:
         raise ValueError(f"seconds must be > 0, got {seconds}")
-    source = resolve_source(path)
+    source = load_policy(path)  # before the simulator: a checkpoint that does not load fails in seconds
     cfg = apply_overrides(source.cfg, overrides)
     if OmegaConf.to_container(cfg.map) != OmegaConf.to_container(source.cfg.map):
         raise ValueError(
@@ -127,11 +131,12 @@ def play(
     device = resolve_device(str(cfg.device))
     n = int(num_envs)
 
+    set_library_verbosity(verbose)
     env = make_env(cfg, device, num_envs=n, terrain=terrain)
     env.set_eval_mode(
         True, tiles=torch.full((n,), tile, dtype=torch.long), distance=float(cfg.env.eval_distance)
     )
-    actor = load_actor(source)
+    actor = source.actor
     policy = DeployablePolicy.from_actor(actor).to(device)
     actor = actor.to(device)
     robot = RobotSpec.from_config(cfg.robot)
@@ -226,6 +231,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--overlay", action="store_true", help="draw the encoder's sampling points / attention")
     ap.add_argument("--clean-obs", action="store_true", help="feed the noise-free (critic) observation")
     ap.add_argument("--width", type=int, default=960, help="frame width [px]")
+    ap.add_argument("--verbose", action="store_true", help="also print warp's module-load lines")
     args = ap.parse_args(list(argv) if argv is not None else None)
     try:
         result = play(
@@ -241,6 +247,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             overlay=args.overlay,
             clean_obs=args.clean_obs,
             width=args.width,
+            verbose=args.verbose,
         )
     except (ValueError, FileNotFoundError) as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")

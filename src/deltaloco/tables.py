@@ -1,11 +1,14 @@
 """``python -m deltaloco.tables``: rebuild every table of the paper from run directories on disk.
 
-    python -m deltaloco.tables [--runs runs] [--out results/tables] [--format md|latex|csv|json|all]
+    python -m deltaloco.tables [--runs runs] [--out DIR] [--format md|latex|csv|json|all]
                                [--figures] [--include-unfinished] [--timing-runs DIR]
 
 Writes ``table_<key>.{md,tex,csv}`` (one file per table per format) and an index ``README.md`` into
 ``--out``, the only place it writes (plus ``--out/figures/`` with ``--figures``); ``--format json``
-prints every table as JSON on stdout instead. ``--timing-runs`` takes the efficiency table (mean
+prints every table as JSON on stdout instead. ``--out`` defaults to ``<runs>-tables`` beside the runs
+folder (``runs-tables/`` for ``--runs runs``). The repository's published ``results/`` is written only
+when ``--out`` names it and every run folder read is published there too
+(``--runs results/runs --out results/tables``; :mod:`deltaloco.published`). ``--timing-runs`` takes the efficiency table (mean
 iteration time, relative training speed) from other runs than the rest, e.g. short runs of each encoder
 trained one after another on one machine (docs/tables.md "Timing runs"). Schema of the runs read:
 docs/tables.md.
@@ -23,6 +26,7 @@ from pathlib import Path
 from deltaloco.analysis import render
 from deltaloco.analysis.runs import MIXED_PREFIX, RunSet, load_runs
 from deltaloco.analysis.tables import FlopsFn, build_all, default_flops_fn
+from deltaloco.published import check_published_inputs, is_published
 
 FORMATS = ("md", "latex", "csv", "json", "all")
 FILE_FORMATS = ("md", "latex", "csv")
@@ -42,7 +46,7 @@ def check_out_dir(out: Path, *runsets: RunSet) -> None:
         if _inside(out_r, root) or _inside(root, out_r):
             raise ValueError(
                 f"--out {str(out)!r} overlaps the runs directory {str(runset.root)!r}; "
-                "choose a separate folder such as results/tables"
+                f"choose a separate folder such as {default_out(runset.root)}"
             )
     readme = out / "README.md"
     if readme.is_file() and not readme.read_text(encoding="utf-8").startswith(README_MARK):
@@ -50,6 +54,29 @@ def check_out_dir(out: Path, *runsets: RunSet) -> None:
             f"{readme} exists and was not written by deltaloco.tables; refusing to overwrite it. "
             "Choose an empty or dedicated --out folder."
         )
+
+
+def default_out(runs: Path) -> Path:
+    """``<runs>-tables`` beside the runs folder."""
+    runs = Path(runs)
+    name = runs.name or runs.resolve().name
+    return runs.parent / f"{name}-tables"
+
+
+def out_dir(out: Path | None, runs: Path, timing_runs: Path | None) -> Path:
+    """The output folder: ``--out``, or :func:`default_out`; never the published ``results/`` unless
+    named and built from published runs only (UsageError, a ValueError, otherwise)."""
+    inputs = [("--runs", runs)] + ([("--timing-runs", timing_runs)] if timing_runs is not None else [])
+    if out is None:
+        out = default_out(runs)
+        if is_published(out):
+            raise ValueError(
+                f"--runs {runs} is published; name the output folder explicitly "
+                f"(the published tables: --out results/tables)"
+            )
+        return out
+    check_published_inputs(out, inputs)
+    return out
 
 
 def _runs_json(runset: RunSet) -> list[dict]:
@@ -125,7 +152,12 @@ def index_readme(
 def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops_fn) -> int:
     parser = argparse.ArgumentParser(prog="python -m deltaloco.tables", description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="root of the run directories")
-    parser.add_argument("--out", type=Path, default=Path("results/tables"), help="output folder")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: <runs>-tables beside the runs; results/ only from published runs)",
+    )
     parser.add_argument("--format", choices=FORMATS, default="all", help="output format (json: stdout)")
     parser.add_argument("--figures", action="store_true", help="also write learning- and training-curve PNGs")
     parser.add_argument("--include-unfinished", action="store_true", help="use runs not yet finished")
@@ -139,6 +171,8 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
     args = parser.parse_args(argv)
 
     try:
+        if args.format != "json" or args.figures:
+            args.out = out_dir(args.out, args.runs, args.timing_runs)
         runset = load_runs(args.runs, include_unfinished=args.include_unfinished)
         timing = None
         if args.timing_runs is not None:

@@ -1,10 +1,15 @@
 """``python -m deltaloco.train encoder=delta map=high``: train one policy with rsl-rl PPO.
 
-Builds the env (``deltaloco.envs.make_env(cfg, device)``), the rsl-rl runner (:class:`DeltaRunner`, with
-:class:`SmoothPPO` and the :class:`TerrainModel` actor/critic) and a run directory
-``<train.runs_dir>/<name>/`` with ``config.yaml``, ``metrics.csv``, ``checkpoints/``, ``status.json``
-(docs/architecture.md, docs/training.md). ``resume=<run dir>`` continues an unfinished run from its
-latest checkpoint with the run's stored config; a finished run is never written to.
+Checks the config (:func:`deltaloco.validate.check_train_config`: a bad value is one line and exit status 2,
+before anything is built or written), builds the env (``deltaloco.envs.make_env(cfg, device)``) and the
+rsl-rl runner (:class:`DeltaRunner`, with :class:`SmoothPPO` and the :class:`TerrainModel` actor/critic),
+and only then writes the run directory ``<train.runs_dir>/<name>/`` (:class:`deltaloco.rundir.RunDir`:
+``config.yaml``, ``metrics.csv``, ``checkpoints/``, ``status.json``, ``.hydra/``; docs/architecture.md,
+docs/training.md). ``resume=<run dir>`` continues an unfinished run from its newest checkpoint that loads
+(a truncated one is named and skipped), with the run's stored config; nothing is recorded until training
+restarts, and a finished run is never written to. Every way a run ends leaves ``status.json`` truthful:
+``finished``, ``stopped`` (budget, Ctrl-C), ``interrupted`` (a second Ctrl-C), ``failed`` (an error); a
+new run that ends before its first iteration leaves no directory behind.
 
 ``train.if_exists`` says what happens when ``<runs_dir>/<name>`` already exists (see :func:`plan_run`):
 ``new`` (default) starts a new run beside it with a ``-<k>`` suffix; ``skip_or_resume`` (the sweeps,
@@ -17,14 +22,11 @@ through rsl-rl's own multi-GPU support; only rank 0 writes the run directory.
 
 from __future__ import annotations
 
-import copy
 import gc
 import os
 import random
-import shutil
 import socket
 import sys
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,21 +43,17 @@ from deltaloco.config import (
     UsageError,
     conf_dir,
     flatten,
+    rsl_rl_config,
     under,
     usable_device,
 )
-from deltaloco.models.ame import ATTENTIONS
-from deltaloco.models.delta import SAMPLERS
-from deltaloco.models.terrain_model import COMPILE_MODES, COMPILE_SCOPES
+from deltaloco.console import quiet_stdout, set_library_verbosity
 from deltaloco.provenance import device_name, git_commit, machine_id
-from deltaloco.rl.logging import MetricsTable, read_status, record_segment, write_status
-from deltaloco.rl.runner import (
-    DeltaRunner,
-    StopRequested,
-    TrainingStopped,
-    latest_checkpoint,
-    stop_on_signals,
-)
+from deltaloco.rl.runner import DeltaRunner, StopRequested, TrainingStopped, stop_on_signals
+from deltaloco.rundir import Checkpoint, CheckpointError, RunDir, record_segment
+from deltaloco.validate import check_train_config
+
+__all__ = ["RunConflict", "RunPlan", "plan_run", "rsl_rl_config", "run_name", "train", "unique_run_dir"]
 
 IF_EXISTS = ("new", "skip_or_resume")
 """Valid ``train.if_exists`` values."""
@@ -65,7 +63,7 @@ MATMUL_PRECISIONS = ("highest", "high", "medium")
 
 
 def set_matmul_precision(value: str) -> None:
-    """``torch.set_float32_matmul_precision(value)``; ``ValueError`` lists the valid values."""
+    """``torch.set_float32_matmul_precision(value)``; ``UsageError`` lists the valid values."""
     if value not in MATMUL_PRECISIONS:
         raise UsageError(f"unknown train.matmul_precision {value!r}; valid values: {list(MATMUL_PRECISIONS)}")
     torch.set_float32_matmul_precision(value)
@@ -101,15 +99,20 @@ class RunConflict(UsageError):
 class RunPlan:
     """What :func:`train` will do with a run directory.
 
-    ``action``: ``new`` (create ``run_dir``), ``restart`` (an unfinished run that never checkpointed:
-    start over in place), ``resume`` (continue from ``checkpoint``) or ``skip`` (finished: left alone).
+    ``action``: ``new`` (create ``run_dir``), ``restart`` (an unfinished run without a checkpoint that
+    loads: start over in place), ``resume`` (continue from ``checkpoint``) or ``skip`` (finished: left
+    alone). ``rejected``: ``(checkpoint, reason)`` of every newer checkpoint that does not load.
     """
 
     action: str
     run_dir: Path
     reason: str
-    checkpoint: Path | None = None
-    checkpoint_iteration: int = -1
+    checkpoint: Checkpoint | None = None
+    rejected: tuple[tuple[Checkpoint, str], ...] = ()
+
+    @property
+    def checkpoint_iteration(self) -> int:
+        return -1 if self.checkpoint is None else self.checkpoint.iteration
 
 
 def config_diff(stored: DictConfig, current: DictConfig, *, limit: int = 8) -> list[str]:
@@ -144,12 +147,23 @@ def _alive_elsewhere(status: Mapping[str, Any]) -> bool:
     return True
 
 
+def _loadable(run: RunDir) -> tuple[Checkpoint | None, tuple[tuple[Checkpoint, str], ...], str]:
+    """``(newest checkpoint that loads or None, rejected newer ones, why None)``."""
+    try:
+        ckpt, rejected = run.newest_loadable()
+    except FileNotFoundError:
+        return None, (), "no checkpoint"
+    except CheckpointError as err:
+        return None, tuple((c, "does not load") for c in run.checkpoints()), str(err)
+    return ckpt, tuple(rejected), ""
+
+
 def plan_run(cfg: DictConfig, choices: Mapping[str, str] | None = None) -> RunPlan:
     """Decide, from the composed ``cfg`` and the disk only (nothing is written), what to do with the
     run named :func:`run_name` under ``train.runs_dir`` according to ``train.if_exists``.
 
     Raises:
-        ValueError: unknown ``train.if_exists``.
+        UsageError: unknown ``train.if_exists``.
         RunConflict: ``skip_or_resume`` found a directory that is not a run, a run with a different
             config (:func:`config_diff`), or an unfinished run alive in another process on this host.
     """
@@ -160,31 +174,32 @@ def plan_run(cfg: DictConfig, choices: Mapping[str, str] | None = None) -> RunPl
     name = run_name(cfg, choices)
     if mode == "new":
         return RunPlan("new", unique_run_dir(root, name), "a new run directory")
-    path = root / name
-    if not path.exists():
-        return RunPlan("new", path, "no run directory yet")
-    if not (path / "config.yaml").is_file():
-        raise RunConflict(f"{path} exists but is not a run directory (no config.yaml); move it away")
-    diff = config_diff(OmegaConf.load(path / "config.yaml"), cfg)  # type: ignore[arg-type]
+    run = RunDir(root / name)
+    if not run.path.exists():
+        return RunPlan("new", run.path, "no run directory yet")
+    if not run.is_run():
+        raise RunConflict(f"{run.path} exists but is not a run directory (no config.yaml); move it away")
+    diff = config_diff(run.config(), cfg)
     if diff:
         raise RunConflict(
-            f"{path} holds a run with a different config ({'; '.join(diff)}). Pick another "
+            f"{run.path} holds a run with a different config ({'; '.join(diff)}). Pick another "
             "train.runs_dir or train.run_name, or continue it as it was with resume=<run dir>"
         )
-    status = read_status(path / "status.json")
+    status = run.status()
     state = status.get("state", "unknown")
     if state == "finished":
-        return RunPlan("skip", path, f"finished after {int(status.get('iteration', -1)) + 1} iterations")
+        return RunPlan("skip", run.path, f"finished after {int(status.get('iteration', -1)) + 1} iterations")
     if state == "running" and _alive_elsewhere(status):
         raise RunConflict(
-            f"{path} is being trained by process {status['pid']} on this host; wait for it, or if that "
+            f"{run.path} is being trained by process {status['pid']} on this host; wait for it, or if that "
             "process is not a trainer, resume with resume=<run dir>"
         )
-    try:
-        checkpoint, it = latest_checkpoint(path)
-    except FileNotFoundError:
-        return RunPlan("restart", path, f"state {state!r} without a checkpoint: starts over")
-    return RunPlan("resume", path, f"state {state!r}, resumes after iteration {it}", checkpoint, it)
+    ckpt, rejected, why = _loadable(run)
+    if ckpt is None:
+        return RunPlan("restart", run.path, f"state {state!r} with {why}: starts over", rejected=rejected)
+    return RunPlan(
+        "resume", run.path, f"state {state!r}, resumes after iteration {ckpt.iteration}", ckpt, rejected
+    )
 
 
 @dataclass(frozen=True)
@@ -237,13 +252,6 @@ def learner_device(device: str, dist: DistEnv, *, cuda_devices: int | None = Non
     return want
 
 
-def rsl_rl_config(cfg: DictConfig) -> dict[str, Any]:
-    """The rsl-rl runner dict: ``train.runner`` plus the logger, resolved into plain containers."""
-    train_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
-    train_cfg["logger"] = OmegaConf.to_container(cfg.logger, resolve=True)  # type: ignore[index]
-    return copy.deepcopy(train_cfg)  # type: ignore[return-value]
-
-
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
     torch.manual_seed(seed)
@@ -269,11 +277,6 @@ def build_evaluator(cfg: DictConfig, env: Any, device: str):  # noqa: ANN201
     # Partial first: passing cfg through instantiate would recursively instantiate its _target_ nodes.
     factory = hydra.utils.instantiate(cfg.train.evaluator, _partial_=True)
     return factory(cfg=cfg, env=env, device=device)
-
-
-EXECUTION_CHOICES: dict[str, list[str]] = {"sampler": sorted(SAMPLERS), "attention": list(ATTENTIONS)}
-"""Valid values of each encoder execution option (:data:`~deltaloco.config.ENCODER_EXECUTION_KEYS`:
-DELTA's ``sampler``, AME's ``attention``)."""
 
 
 def with_invocation_options(stored: DictConfig, command: DictConfig) -> DictConfig:
@@ -302,68 +305,93 @@ def with_invocation_options(stored: DictConfig, command: DictConfig) -> DictConf
 
 
 def _resume_plan(resume: str) -> tuple[RunPlan, DictConfig]:
-    run_dir = Path(resume).resolve()
-    if not (run_dir / "config.yaml").is_file():
+    run = RunDir(Path(resume).resolve())
+    if not run.is_run():
         raise UsageError(f"resume={resume}: not a run directory (no config.yaml)")
-    if read_status(run_dir / "status.json").get("state") == "finished":
+    if run.state == "finished":
         raise UsageError(f"resume={resume}: the run is finished and is never overwritten; start a new run")
     try:
-        checkpoint, it = latest_checkpoint(run_dir)
+        ckpt, rejected = run.newest_loadable()
     except FileNotFoundError as err:
         raise UsageError(
             f"resume={resume}: {err}; it never checkpointed, so start it again as a new run"
         ) from None
-    return RunPlan("resume", run_dir, "resume=", checkpoint, it), OmegaConf.load(run_dir / "config.yaml")  # type: ignore[return-value]
+    except CheckpointError as err:
+        raise CheckpointError(f"resume={resume}: {err}") from None
+    return RunPlan("resume", run.path, "resume=", ckpt, tuple(rejected)), run.config()
 
 
 def _follower_plan(cfg: DictConfig, choices: Mapping[str, str] | None) -> RunPlan:
     """A rank > 0's view of :func:`plan_run`: only what it needs (skip, or which checkpoint), without
     the checks that rank 0's own writes could trip. Rank 0 cannot write a checkpoint before every rank
     joined the process group, so the checkpoint seen here is the one rank 0 resumes from (verified)."""
+    run = RunDir(Path(str(cfg.train.runs_dir)).resolve() / run_name(cfg, choices))
     if str(cfg.train.get("if_exists") or "new") == "new":
-        return RunPlan("new", Path(str(cfg.train.runs_dir)).resolve() / run_name(cfg, choices), "follower")
-    path = Path(str(cfg.train.runs_dir)).resolve() / run_name(cfg, choices)
-    if read_status(path / "status.json").get("state") == "finished":
-        return RunPlan("skip", path, "finished")
-    try:
-        checkpoint, it = latest_checkpoint(path)
-    except FileNotFoundError:
-        return RunPlan("new", path, "follower")
-    return RunPlan("resume", path, "follower", checkpoint, it)
+        return RunPlan("new", run.path, "follower")
+    if run.state == "finished":
+        return RunPlan("skip", run.path, "finished")
+    ckpt, rejected, _ = _loadable(run)
+    if ckpt is None:
+        return RunPlan("new", run.path, "follower")
+    return RunPlan("resume", run.path, "follower", ckpt, rejected)
 
 
-def _start_run_dir(plan: RunPlan, cfg: DictConfig, hydra_output: Path | None) -> tuple[MetricsTable, dict]:
-    """Create (or, for ``restart``, reset in place) the run directory of a new run (rank 0 only)."""
-    plan.run_dir.mkdir(parents=True, exist_ok=plan.action == "restart")
-    OmegaConf.save(cfg, plan.run_dir / "config.yaml", resolve=True)
-    if hydra_output is not None and (hydra_output / ".hydra").is_dir():
-        shutil.copytree(hydra_output / ".hydra", plan.run_dir / ".hydra", dirs_exist_ok=True)
-    status = {"state": "running", "iteration": -1, "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    return MetricsTable(plan.run_dir / "metrics.csv"), status
+@dataclass(frozen=True)
+class HydraRecord:
+    """What Hydra knows of the command (saved as ``<run>/.hydra/`` for a new run)."""
+
+    hydra_cfg: DictConfig
+    task_cfg: DictConfig
+    overrides: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Invocation:
+    """The values that belong to this command, not to the run: a resumed run takes the caller's."""
+
+    max_wall_s: float | None
+    compile_mode: str | None
+    compile_scope: str
+    cuda_graph: str | None
+    verbose: bool
+
+    @classmethod
+    def of(cls, cfg: DictConfig) -> Invocation:
+        return cls(
+            max_wall_s=cfg.train.get("max_wall_s"),
+            compile_mode=cfg.train.get("compile"),
+            compile_scope=str(cfg.train.get("compile_scope") or "encoder"),
+            cuda_graph=cfg.env.get("cuda_graph") if "env" in cfg else None,
+            verbose=bool(cfg.train.get("verbose", False)),
+        )
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C ended the command; ``message`` says what the run directory holds."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+        self.message = message
+
+
+def _say(message: str) -> None:
+    print(f"[deltaloco.train] {message}", flush=True)
 
 
 def train(
-    cfg: DictConfig, *, choices: Mapping[str, str] | None = None, hydra_output: Path | None = None
+    cfg: DictConfig, *, choices: Mapping[str, str] | None = None, hydra_record: HydraRecord | None = None
 ) -> Path:
     """Train, resume or (``train.if_exists=skip_or_resume``, finished) skip one run; returns its run
-    directory. Under torchrun only rank 0 writes it; every rank returns the same path."""
+    directory. Under torchrun only rank 0 writes it; every rank returns the same path.
+
+    Raises:
+        UsageError: a bad config value, run directory or checkpoint (nothing is written).
+        Interrupted: Ctrl-C; the message says what was kept.
+    """
     dist = DistEnv.from_environ()
-    device = learner_device(str(cfg.device), dist)  # before any disk access: a bad layout writes nothing
-    # The budget belongs to this invocation, not to the run: a resumed run takes the caller's.
-    max_wall_s = cfg.train.get("max_wall_s")
-    compile_mode = cfg.train.get("compile")
-    if compile_mode is not None and compile_mode not in COMPILE_MODES:
-        raise UsageError(f"unknown train.compile {compile_mode!r}; valid values: null, {list(COMPILE_MODES)}")
-    compile_scope = str(cfg.train.get("compile_scope") or "encoder")
-    if compile_scope not in COMPILE_SCOPES:
-        raise UsageError(
-            f"unknown train.compile_scope {compile_scope!r}; valid values: {list(COMPILE_SCOPES)}"
-        )
-    cuda_graph = cfg.env.get("cuda_graph") if "env" in cfg else None
-    for key, valid in EXECUTION_CHOICES.items():
-        value = OmegaConf.select(cfg, f"encoder.{key}")
-        if value is not None and value not in valid:
-            raise UsageError(f"unknown encoder.{key} {value!r}; valid values: {valid}")
+    check_train_config(cfg, choices=choices)  # before any disk access or build: a bad value writes nothing
+    device = learner_device(str(cfg.device), dist)
+    call = Invocation.of(cfg)
     command = cfg
     resume = cfg.get("resume")
     if resume:
@@ -371,20 +399,25 @@ def train(
     elif dist.is_main:
         plan = plan_run(cfg, choices)
         if plan.action == "resume":
-            cfg = OmegaConf.load(plan.run_dir / "config.yaml")  # type: ignore[assignment]
+            cfg = RunDir(plan.run_dir).config()
     else:
         plan = _follower_plan(cfg, choices)
         if plan.action == "resume":
-            cfg = OmegaConf.load(plan.run_dir / "config.yaml")  # type: ignore[assignment]
+            cfg = RunDir(plan.run_dir).config()
     if plan.action == "skip":
-        print(f"[deltaloco.train] skip {plan.run_dir}: {plan.reason}", flush=True)
+        _say(f"skip {plan.run_dir}: {plan.reason}")
         return plan.run_dir
     if plan.action == "resume":
         cfg = with_invocation_options(cfg, command)
+        check_train_config(cfg)  # the stored config (written by an older commit, perhaps)
+    if dist.is_main:
+        for ckpt, reason in plan.rejected:
+            _say(f"skipping {ckpt.name} of {plan.run_dir.name}: {reason}")
+        if plan.checkpoint is not None and plan.rejected:
+            _say(f"resuming from {plan.checkpoint.name}, the newest checkpoint that loads")
+    set_matmul_precision(str(cfg.train.get("matmul_precision", "highest")))
     try:
-        return _run_planned(
-            plan, cfg, dist, device, max_wall_s, (compile_mode, compile_scope), cuda_graph, hydra_output
-        )
+        return _run_planned(plan, cfg, dist, device, call, hydra_record)
     finally:
         if dist.world_size > 1 and torch.distributed.is_initialized():
             torch.distributed.destroy_process_group()
@@ -395,99 +428,123 @@ def train(
             torch.cuda.empty_cache()
 
 
+def _parameters(model: torch.nn.Module) -> str:
+    return f"{type(model).__name__} ({sum(p.numel() for p in model.parameters()):,} parameters)"
+
+
 def _run_planned(
     plan: RunPlan,
     cfg: DictConfig,
     dist: DistEnv,
     device: str,
-    max_wall_s: float | None,
-    compile_with: tuple[str | None, str],
-    cuda_graph: str | None,
-    hydra_output: Path | None,
+    call: Invocation,
+    hydra_record: HydraRecord | None,
 ) -> Path:
-    """``max_wall_s``, ``compile_with`` and ``cuda_graph`` are this call's ``train.max_wall_s`` /
-    ``(train.compile, train.compile_scope)`` / ``env.cuda_graph``, which a resumed run takes from the caller
-    rather than from its stored config."""
-    set_matmul_precision(str(cfg.train.get("matmul_precision", "highest")))  # validated before any write
-    run_dir, checkpoint, ckpt_it = plan.run_dir, plan.checkpoint, plan.checkpoint_iteration
-    status: dict[str, Any] = {}
-    metrics: MetricsTable | None = None
-    if dist.is_main:
-        if checkpoint is not None:
-            metrics = MetricsTable(run_dir / "metrics.csv", keep_upto=ckpt_it)
-            status = read_status(run_dir / "status.json")
-            status.update(state="running", resumed_from=str(checkpoint.relative_to(run_dir)))
-        else:
-            metrics, status = _start_run_dir(plan, cfg, hydra_output)
-        here = {
-            "device": device,
-            "device_name": device_name(device),
-            "commit": git_commit(),
-            "host": socket.gethostname(),
-            "machine": machine_id(),
-            "world_size": dist.world_size,
-            "cuda_graph": str(cuda_graph if cuda_graph is not None else cfg.env.get("cuda_graph")),
-        }
-        for key in ENCODER_EXECUTION_KEYS:  # iteration times depend on them
-            if OmegaConf.select(cfg, f"encoder.{key}") is not None:
-                here[key] = str(cfg.encoder[key])
-        record_segment(status, first_iteration=max(ckpt_it + 1, 0), fields=here)
-        status.update(run_name=run_dir.name, pid=os.getpid(), **here)
-        write_status(run_dir / "status.json", status)
+    """Build env and runner and load the checkpoint (nothing written yet), then open the run's records
+    (:func:`_open_records`) and train (:func:`_learn`)."""
+    ckpt_it = plan.checkpoint_iteration
     _seed_everything(int(cfg.seed) + max(ckpt_it + 1, 0) + RANK_SEED_STRIDE * dist.rank)
+    set_library_verbosity(call.verbose)
+    unchanged = "nothing was written" if plan.action == "new" else f"{plan.run_dir} is unchanged"
+    try:
+        env = build_env(cfg, device, call.cuda_graph)
+        with quiet_stdout(not call.verbose):  # rsl-rl prints the observation sets and both models
+            runner = DeltaRunner(
+                env,
+                rsl_rl_config(cfg),
+                run_dir=plan.run_dir,
+                device=device,
+                evaluator=build_evaluator(cfg, env, device) if dist.is_main else None,
+                eval_interval=int(cfg.train.eval_interval),
+                print_every=int(cfg.train.print_every),
+                max_wall_s=call.max_wall_s,
+                compile_mode=call.compile_mode,
+                compile_scope=call.compile_scope,
+            )
+        if not call.verbose and dist.is_main:
+            _say(f"actor {_parameters(runner.alg.actor)}, critic {_parameters(runner.alg.critic)}")
+        if plan.checkpoint is not None:
+            runner.load(str(plan.checkpoint.path))
+            runner.current_learning_iteration = ckpt_it + 1
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted before training started: {unchanged}") from None
+    except RuntimeError as err:
+        if plan.checkpoint is None or "state_dict" not in str(err):
+            raise
+        raise CheckpointError.mismatch(plan.checkpoint.path, err) from None
+    status = _open_records(plan, cfg, dist, runner, device, call, hydra_record) if dist.is_main else {}
+    return _learn(runner, cfg, dist, plan, status)
 
-    env = build_env(cfg, device, cuda_graph)
-    runner = DeltaRunner(
-        env,
-        rsl_rl_config(cfg),
-        run_dir=run_dir,
-        device=device,
-        status=status,
-        metrics=metrics,
-        evaluator=build_evaluator(cfg, env, device) if dist.is_main else None,
-        eval_interval=int(cfg.train.eval_interval),
-        print_every=int(cfg.train.print_every),
-        max_wall_s=max_wall_s,
-        compile_mode=compile_with[0],
-        compile_scope=compile_with[1],
-    )
-    return _learn(runner, cfg, dist, run_dir, checkpoint, ckpt_it, status, metrics)
+
+def _open_records(
+    plan: RunPlan,
+    cfg: DictConfig,
+    dist: DistEnv,
+    runner: DeltaRunner,
+    device: str,
+    call: Invocation,
+    hydra_record: HydraRecord | None,
+) -> dict[str, Any]:
+    """Rank 0, once training is about to start: create the run directory (new run) or record the resume
+    (metrics after the checkpoint dropped, a new segment), and hand the records to the runner."""
+    run = RunDir(plan.run_dir)
+    ckpt_it = plan.checkpoint_iteration
+    if plan.checkpoint is not None:
+        metrics = run.metrics_table(keep_upto=ckpt_it)
+        status = run.status()
+        status.update(state="running", resumed_from=plan.checkpoint.name)
+        status.pop("error", None)
+        if plan.rejected:
+            status["skipped_checkpoints"] = [{"file": c.name, "reason": r} for c, r in plan.rejected]
+        runner.logger.env_steps_offset = metrics.last_env_steps()  # type: ignore[attr-defined]
+    else:
+        status = run.create(cfg, exist_ok=plan.action == "restart")
+        metrics = run.metrics_table()
+        if hydra_record is not None:
+            run.save_hydra(hydra_record.hydra_cfg, hydra_record.task_cfg, hydra_record.overrides)
+    here = {
+        "device": device,
+        "device_name": device_name(device),
+        "commit": git_commit(),
+        "host": socket.gethostname(),
+        "machine": machine_id(),
+        "world_size": dist.world_size,
+        "cuda_graph": str(call.cuda_graph if call.cuda_graph is not None else cfg.env.get("cuda_graph")),
+    }
+    for key in ENCODER_EXECUTION_KEYS:  # iteration times depend on them
+        if OmegaConf.select(cfg, f"encoder.{key}") is not None:
+            here[key] = str(cfg.encoder[key])
+    record_segment(status, first_iteration=max(ckpt_it + 1, 0), fields=here)
+    status.update(run_name=run.name, pid=os.getpid(), **here)
+    run.write_status(status)
+    runner.open_records(status=status, metrics=metrics)
+    return status
 
 
 def _learn(
-    runner: DeltaRunner,
-    cfg: DictConfig,
-    dist: DistEnv,
-    run_dir: Path,
-    checkpoint: Path | None,
-    ckpt_it: int,
-    status: dict[str, Any],
-    metrics: MetricsTable | None,
+    runner: DeltaRunner, cfg: DictConfig, dist: DistEnv, plan: RunPlan, status: dict[str, Any]
 ) -> Path:
+    run_dir, checkpoint = plan.run_dir, plan.checkpoint
     if dist.world_size > 1:
         # Every rank must start from the checkpoint rank 0 chose (see _follower_plan); rank 0's run
         # directory (it may carry a -<k> suffix) is the one every rank reports.
-        mine = None if checkpoint is None else checkpoint.name
+        mine = None if checkpoint is None else checkpoint.path.name
         shared = [str(run_dir), mine]
         torch.distributed.broadcast_object_list(shared, src=0)
         if shared[1] != mine:
             raise RuntimeError(f"rank {dist.rank} found checkpoint {mine}, rank 0 {shared[1]} in {run_dir}")
         run_dir = Path(shared[0])
+    run = RunDir(run_dir)
     runner.add_git_repo_to_log(__file__)
-    if checkpoint is not None:
-        runner.load(str(checkpoint))
-        runner.current_learning_iteration = ckpt_it + 1
-        rows = metrics.rows if metrics is not None else []
-        steps = [r.get("env_steps") for r in rows if r.get("env_steps")]
-        runner.logger.env_steps_offset = int(float(steps[-1])) if steps else 0  # type: ignore[attr-defined]
     remaining = int(cfg.train.max_iterations) - runner.current_learning_iteration
-    print(
-        f"[deltaloco.train] run {run_dir} on {runner.device} (rank {dist.rank}/{dist.world_size}): "
-        f"{remaining} iterations, {runner.env.num_envs} envs",
-        flush=True,
-    )
-    if remaining > 0:
-        try:
+    if dist.is_main:
+        _say(
+            f"run {run_dir} on {runner.device} (rank {dist.rank}/{dist.world_size}): "
+            f"{remaining} iterations, {runner.env.num_envs} envs"
+        )
+    created = plan.checkpoint is None and plan.action == "new"
+    try:
+        if remaining > 0:
             # A new env starts every episode at step 0; a resumed run would otherwise have all of them
             # time out together, unlike the run it continues (the env's method, not rsl-rl's flag, which
             # replaces the buffer a captured CUDA graph holds).
@@ -497,25 +554,54 @@ def _learn(
                 own()
             with stop_on_signals(runner):
                 runner.learn(remaining, init_at_random_ep_len=randomize and own is None)
-        except TrainingStopped as stop:
-            if runner.logger.writer is not None:
-                runner.logger.stop_logging_writer()
-            if dist.is_main:
-                status.update(state="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S"), reason=str(stop))
-                write_status(run_dir / "status.json", status)
-                print(f"[deltaloco.train] {stop}; continue with: resume={run_dir}", flush=True)
-            if isinstance(stop, StopRequested):
-                raise SystemExit(130) from None  # an interrupted sweep must not go on to its next job
-            return run_dir
-        except KeyboardInterrupt:
-            if dist.is_main:  # aborted mid-iteration: only the last checkpoint is kept
-                status.update(state="interrupted", stopped=time.strftime("%Y-%m-%dT%H:%M:%S"))
-                write_status(run_dir / "status.json", status)
-            raise
+    except TrainingStopped as stop:
+        _stop_writer(runner)
+        if dist.is_main:
+            run.mark(status, "stopped", reason=str(stop))
+            _say(f"{stop}; continue with: resume={run_dir}")
+            _print_next_steps(run)
+        if isinstance(stop, StopRequested):
+            raise SystemExit(130) from None  # an interrupted sweep must not go on to its next job
+        return run_dir
+    except KeyboardInterrupt:
+        _stop_writer(runner)
+        message = "interrupted mid-iteration"
+        if dist.is_main:  # aborted mid-iteration: only the last checkpoint is kept
+            if created and run.abandon(status, "interrupted"):
+                message = f"interrupted before its first iteration: removed {run_dir} (nothing was trained)"
+            else:
+                run.mark(status, "interrupted")
+                message = f"interrupted mid-iteration: {run.describe()}; continue with: resume={run_dir}"
+        raise Interrupted(message) from None
+    except Exception as err:
+        _stop_writer(runner)
+        if dist.is_main:
+            error = f"{type(err).__name__}: {str(err).strip().splitlines()[0] if str(err).strip() else ''}"
+            if created and run.abandon(status, error):
+                _say(f"failed before its first iteration: removed {run_dir} (nothing was trained)")
+            else:
+                run.mark(status, "failed", error=error)
+                _say(f"failed: {run.describe()}")
+        raise
     if dist.is_main:
-        status.update(state="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
-        write_status(run_dir / "status.json", status)
+        run.mark(status, "finished")
+        _say(f"finished: {run.describe()}")
+        _print_next_steps(run)
     return run_dir
+
+
+def _stop_writer(runner: DeltaRunner) -> None:
+    """Close the external log writer of a run that ends early (a W&B run is finished, its files kept)."""
+    if runner.logger.writer is not None:
+        try:
+            runner.logger.stop_logging_writer()
+        except Exception as err:  # noqa: BLE001 - the run's own end matters more than the writer's
+            _say(f"the log writer did not close cleanly: {err}")
+
+
+def _print_next_steps(run: RunDir) -> None:
+    for line in run.next_steps():
+        print(line, flush=True)
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
@@ -524,13 +610,17 @@ def main(cfg: DictConfig) -> None:
     from hydra.types import RunMode
 
     hc = HydraConfig.get()
+    record = HydraRecord(hydra_cfg=hc, task_cfg=cfg, overrides=tuple(hc.overrides.task))
     try:
-        train(cfg, choices=dict(hc.runtime.choices), hydra_output=Path(hc.runtime.output_dir))
+        train(cfg, choices=dict(hc.runtime.choices), hydra_record=record)
     except UsageError as err:
         if hc.mode == RunMode.MULTIRUN:
             raise  # Hydra reports the failed job and the sweep's other jobs still run
         print(f"python -m deltaloco.train: error: {err}", file=sys.stderr, flush=True)
         raise SystemExit(2) from None
+    except KeyboardInterrupt as stop:
+        print(f"[deltaloco.train] {getattr(stop, 'message', 'interrupted')}", file=sys.stderr, flush=True)
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":

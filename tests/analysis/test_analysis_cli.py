@@ -98,3 +98,24 @@ def test_cli_times_the_efficiency_table_from_timing_runs(runs_root, tmp_path, ca
     assert "Runs timed for the efficiency table" in (out / "README.md").read_text()
     # --out inside the timing runs is refused like --out inside --runs
     assert cli.main(args[:4] + ["--out", str(timing / "t")], flops_fn=_no_flops) == 2
+
+
+def test_cli_defaults_next_to_the_runs_and_never_rewrites_the_published_tables(
+    runs_root, tmp_path, capsys, monkeypatch
+):
+    """``python -m deltaloco.tables`` with no arguments once rewrote results/tables from a user's runs."""
+    from deltaloco.published import results_dir
+
+    published = results_dir() / "tables"
+    before = {p.name: p.read_bytes() for p in published.iterdir() if p.is_file()}
+    monkeypatch.chdir(tmp_path)  # runs_root is tmp_path/runs: the default --runs
+    assert cli.main([], flops_fn=_no_flops) == 0
+    assert (tmp_path / "runs-tables" / "table_sim.md").is_file()
+    assert "to runs-tables from 3 runs" in capsys.readouterr().out
+    # a user's runs into results/: refused before anything is read or written
+    assert cli.main(["--runs", str(runs_root), "--out", str(published)], flops_fn=_no_flops) == 2
+    assert "published output is built from published runs only" in capsys.readouterr().err
+    # the published runs need their output named (the default would land inside results/)
+    assert cli.main(["--runs", str(results_dir() / "runs")], flops_fn=_no_flops) == 2
+    assert "--out results/tables" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in published.iterdir() if p.is_file()} == before

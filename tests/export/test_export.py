@@ -11,6 +11,7 @@ from deltaloco.config import group_options
 from deltaloco.deploy import DeployablePolicy, export_onnx, random_inputs
 from deltaloco.deploy.parity import actor_reference
 from deltaloco.export import FILES, JOINT_ORDER, export_policy, main
+from deltaloco.rundir import CheckpointError
 
 
 @pytest.mark.parametrize(
@@ -126,7 +127,9 @@ def test_checkpoint_file_source_and_strict_loading(tmp_path):
     # A checkpoint of another encoder does not load into this run's actor.
     other, _ = make_run(tmp_path / "o", ["encoder=ame"])
     (run / "checkpoints" / "model_9.pt").write_bytes((other / "checkpoints" / "model_7.pt").read_bytes())
-    with pytest.raises(RuntimeError, match="state_dict"):
+    with pytest.raises(
+        CheckpointError, match=r"model_9\.pt does not fit the run's actor \(Error\(s\) in loading"
+    ):
         export_policy(run, out=tmp_path / "x")
     assert not (tmp_path / "x").exists()
 

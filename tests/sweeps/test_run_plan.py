@@ -6,10 +6,11 @@ import os
 import socket
 
 import pytest
+import torch
 from omegaconf import OmegaConf
 
 from deltaloco.config import UsageError, compose
-from deltaloco.rl.logging import write_status
+from deltaloco.rundir import write_status
 from deltaloco.train import DistEnv, RunConflict, config_diff, learner_device, train
 from deltaloco.train import plan_run as _plan_run
 
@@ -30,8 +31,8 @@ def _fake_run(tmp_path, cfg, *, state, checkpoints=(), **status):
     (run / "checkpoints").mkdir(parents=True)
     OmegaConf.save(cfg, run / "config.yaml", resolve=True)
     (run / "metrics.csv").write_text("iteration\n0\n")
-    for it in checkpoints:
-        (run / "checkpoints" / f"model_{it}.pt").write_bytes(b"")
+    for it in checkpoints:  # loadable rsl-rl checkpoints (weights do not matter for planning)
+        torch.save({"actor_state_dict": {}, "iter": it}, run / "checkpoints" / f"model_{it}.pt")
     write_status(run / "status.json", {"state": state, "iteration": 3, **status})
     return run
 
@@ -50,7 +51,12 @@ def test_skip_resume_restart_and_new(tmp_path):
     run = _fake_run(tmp_path, cfg, state="stopped", checkpoints=(0, 2, 10))
     plan = plan_run(cfg)
     assert (plan.action, plan.run_dir, plan.checkpoint_iteration) == ("resume", run, 10)
-    assert plan.checkpoint == run / "checkpoints" / "model_10.pt"
+    assert plan.checkpoint.path == run / "checkpoints" / "model_10.pt" and plan.rejected == ()
+    # a truncated newest checkpoint is named and skipped: the run resumes from the one before
+    (run / "checkpoints" / "model_10.pt").write_bytes(b"PK\x03\x04")
+    plan = plan_run(cfg)
+    assert (plan.action, plan.checkpoint_iteration) == ("resume", 2)
+    assert [(c.iteration, "cannot be loaded" in why) for c, why in plan.rejected] == [(10, True)]
     write_status(run / "status.json", {"state": "finished", "iteration": 10})
     assert plan_run(cfg).action == "skip"
     # a crash before the first checkpoint leaves nothing to resume: it starts over in place
@@ -58,6 +64,10 @@ def test_skip_resume_restart_and_new(tmp_path):
         p.unlink()
     write_status(run / "status.json", {"state": "running", "iteration": -1})
     assert plan_run(cfg).action == "restart"
+    # so does one whose every checkpoint is truncated
+    (run / "checkpoints" / "model_0.pt").write_bytes(b"PK")
+    plan = plan_run(cfg)
+    assert plan.action == "restart" and "no checkpoint of" in plan.reason
 
 
 def test_invocation_keys_do_not_make_a_different_run(tmp_path):

@@ -7,21 +7,10 @@
 # for DELTA) is published too, as <results dir>/checkpoints/model_<it>.pt (only the latest is kept in the
 # tree; git keeps the earlier ones): a later session rebuilds the run directory from it with
 # tools/gpu/restore.sh and resumes the same run instead of starting over.
+# File names and layout: deltaloco.rundir.RunDir, through tools/gpu/runs.py.
 set -euo pipefail
 src=$1 run=$2 dest=$3 cmd=$4
 [[ -d $src/run ]] || { echo "no run/ under $src" >&2; exit 2; }
-mkdir -p "$run/checkpoints"
-for f in metrics.csv status.json config.yaml; do
-  [[ -f $src/run/$f ]] && install -m 644 "$src/run/$f" "$run/$f"
-done
-for f in "$src"/run/model_*.pt; do
-  [[ -f $f ]] && install -m 644 "$f" "$run/checkpoints/$(basename "$f")"
-done
+python tools/gpu/runs.py ingest "$src/run" "$run"
 python -m deltaloco.analysis.run_summary "$run" --out "$dest" --force --command "$cmd"
-latest=$(find "$run/checkpoints" -name 'model_*.pt' | sort -V | tail -1)
-if [[ -n $latest ]]; then
-  mkdir -p "$dest/checkpoints"
-  find "$dest/checkpoints" -name 'model_*.pt' ! -name "$(basename "$latest")" -delete
-  install -m 644 "$latest" "$dest/checkpoints/$(basename "$latest")"
-  echo "ingest: published $(basename "$latest") ($(du -h "$latest" | cut -f1)) in $dest/checkpoints"
-fi
+python tools/gpu/runs.py publish-checkpoint "$run" "$dest"

@@ -4,6 +4,7 @@
 #   bash tools/gpu/ingest_timing.sh <files_at> <dest, e.g. results/timing/h100-2026-12-20> "<command the GPU ran>"
 # A run folder that already exists under <dest> is refused, never overwritten. Then:
 #   python -m deltaloco.tables --runs results/runs --timing-runs results/timing --out results/tables ...
+# File names and layout: deltaloco.rundir.RunDir, through tools/gpu/runs.py.
 set -euo pipefail
 src=$1 dest=$2 cmd=$3
 [[ -d $src/timing ]] || { echo "no timing/ under $src" >&2; exit 2; }
@@ -14,20 +15,7 @@ for d in "$src"/timing/*/; do
 done
 for d in "$src"/timing/*/; do
   name=$(basename "$d")
-  mkdir -p "$dest/$name"
-  for f in config.yaml metrics.csv status.json; do install -m 644 "$d/$f" "$dest/$name/$f"; done
-  python - "$dest/$name" "$cmd" >> "$dest/README.md" <<'PY'
-import json, sys
-from pathlib import Path
-
-run, cmd = Path(sys.argv[1]), sys.argv[2]
-st = json.loads((run / "status.json").read_text())
-seg = st["segments"][-1]
-print(
-    f"- `{run.name}`: {st['iteration'] + 1} iterations, {st.get('state')}, on {seg['device_name']} "
-    f"(machine {str(seg.get('machine'))[:8]}), commit {seg['commit']}, started {seg['started']}; "
-    f"command: `{cmd}`"
-)
-PY
+  python tools/gpu/runs.py copy-records "$d" "$dest/$name" > /dev/null
+  echo "- \`$name\`: $(python tools/gpu/runs.py describe "$dest/$name"); command: \`$cmd\`" >> "$dest/README.md"
 done
 echo "ingest_timing: $(ls -d "$dest"/*/ | wc -l) runs in $dest"

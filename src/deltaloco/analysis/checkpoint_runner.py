@@ -47,38 +47,40 @@ def checkpoint_runner(
 
     Raises:
         ValueError: ``envs`` < 1.
-        FileNotFoundError: no such run directory / checkpoint (from ``resolve_checkpoint``).
+        FileNotFoundError: no such run directory / checkpoint (``RunDir.locate``).
+        CheckpointError: the checkpoint does not load (a ValueError: one line naming the file).
     """
     from rsl_rl.runners import OnPolicyRunner
 
-    from deltaloco.config import conf_dir
-    from deltaloco.evaluate import load_run_config
-    from deltaloco.evaluation.protocol import resolve_checkpoint
+    from deltaloco.config import conf_dir, rsl_rl_config
+    from deltaloco.console import quiet_stdout, set_library_verbosity
+    from deltaloco.envs import make_env
     from deltaloco.rl.runner import DeltaRunner
-    from deltaloco.train import build_env, rsl_rl_config
+    from deltaloco.rundir import RunDir, read_checkpoint
 
     if envs < 1:
         raise ValueError(f"envs must be a positive number of environments, got {envs}")
-    ref = resolve_checkpoint(target, iteration=iteration)
-    cfg = load_run_config(ref.run_dir, [*overrides, f"env.num_envs={envs}", f"device={device}"])
+    run, ref = RunDir.locate(target, iteration=iteration)
+    read_checkpoint(ref.path)  # before the simulator: a checkpoint that does not load fails in seconds
+    cfg = run.config([*overrides, f"env.num_envs={envs}", f"device={device}"])
     torch.manual_seed(seed)
     # No external log writer: a diagnostic adds nothing to the run's wandb / tensorboard logs.
     cfg = OmegaConf.merge(
         cfg, {"logger": None}, {"logger": OmegaConf.load(conf_dir() / "logger" / "none.yaml")}
     )
-    env = build_env(cfg, device, "off")
+    set_library_verbosity(False)
+    env = make_env(cfg, device, cuda_graph="off")
     with tempfile.TemporaryDirectory() as tmp:
-        runner = DeltaRunner(
-            env,
-            rsl_rl_config(cfg),
-            run_dir=Path(tmp),
-            device=device,
-            status={},
-            metrics=None,
-            evaluator=None,
-            eval_interval=int(cfg.train.eval_interval),
-            print_every=1,
-        )
+        with quiet_stdout():  # rsl-rl prints both models
+            runner = DeltaRunner(
+                env,
+                rsl_rl_config(cfg),
+                run_dir=Path(tmp),
+                device=device,
+                evaluator=None,
+                eval_interval=int(cfg.train.eval_interval),
+                print_every=1,
+            )
         OnPolicyRunner.load(runner, str(ref.path), None, True, device)
         yield LoadedCheckpoint(ref=ref, cfg=cfg, env=env, runner=runner)
 

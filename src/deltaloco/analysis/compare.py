@@ -27,6 +27,7 @@ import pandas as pd
 
 from deltaloco.analysis.aggregate import seed_stats, welch
 from deltaloco.plotting import pyplot, save
+from deltaloco.rundir import RunDir
 
 CURVES = {
     "mean_stage": "curriculum stage (mean over terrains)",
@@ -58,10 +59,10 @@ def curves(metrics: pd.DataFrame) -> pd.DataFrame:
 
 def load(run: Path) -> pd.DataFrame:
     """:func:`curves` of ``run/metrics.csv``; a clear error if the run has none."""
-    path = Path(run) / "metrics.csv"
-    if not path.is_file():
+    rd = RunDir(run)
+    if not rd.has_metrics():
         raise FileNotFoundError(f"no metrics.csv in {run} (give run directories or published results dirs)")
-    return curves(pd.read_csv(path))
+    return curves(rd.read_metrics())
 
 
 def window_table(runs: dict[str, pd.DataFrame], window: int) -> pd.DataFrame:

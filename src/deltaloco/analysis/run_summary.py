@@ -21,6 +21,7 @@ import pandas as pd
 
 from deltaloco.analysis.runs import load_metrics
 from deltaloco.plotting import pyplot, save
+from deltaloco.rundir import RECORD_FILES, RunDir, read_checkpoint
 
 
 def _terrains(metrics: pd.DataFrame) -> list[str]:
@@ -38,16 +39,13 @@ def normaliser_std(run_dir: Path) -> dict[str, float] | None:
     """Largest running standard deviation per proprioceptive term (``deltaloco.obs_layout``) in the actor's
     observation normaliser of the run's latest checkpoint, in the term's SI unit; None without one. A
     solver blow-up that reached the normaliser shows here as a velocity std of hundreds or thousands."""
-    import torch
-
-    from deltaloco.evaluation.protocol import resolve_checkpoint
     from deltaloco.obs_layout import PROPRIO_TERMS
 
     try:
-        ckpt = resolve_checkpoint(run_dir).path
-    except (FileNotFoundError, ValueError):
+        ckpt = RunDir(run_dir).checkpoint()
+    except FileNotFoundError:
         return None
-    state = torch.load(ckpt, map_location="cpu", weights_only=False).get("actor_state_dict", {})
+    state = read_checkpoint(ckpt.path)["actor_state_dict"]  # CheckpointError: one line naming the file
     var = state.get("obs_normalizer._var")
     if var is None:
         return None
@@ -61,8 +59,8 @@ def normaliser_std(run_dir: Path) -> dict[str, float] | None:
 
 def summarise(run_dir: Path) -> dict:
     """The ``summary.json`` content of ``run_dir`` (see the module docstring)."""
-    metrics = load_metrics(run_dir / "metrics.csv")
-    status = json.loads((run_dir / "status.json").read_text()) if (run_dir / "status.json").is_file() else {}
+    metrics = load_metrics(run_dir)
+    status = RunDir(run_dir).status()
     terrains = _terrains(metrics)
     evals = [c for c in metrics.columns if c.startswith("eval_sr/")]
     wall = float(pd.to_numeric(metrics["time_iter_s"], errors="coerce").fillna(0.0).sum())
@@ -148,7 +146,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="replace an existing summary in --out")
     args = ap.parse_args(argv)
     run_dir: Path = args.run_dir
-    if not (run_dir / "metrics.csv").is_file():
+    run = RunDir(run_dir)
+    if not run.has_metrics():
         print(f"{ap.prog}: error: {run_dir} is not a run directory (no metrics.csv)", file=sys.stderr)
         return 2
     if (args.out / "summary.json").exists() and not args.force:
@@ -156,22 +155,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{ap.prog}: error: {args.out}/summary.json exists; pass --force to replace it", file=sys.stderr
         )
         return 2
+    try:
+        summary = summarise(run_dir)
+    except ValueError as err:  # a checkpoint or status.json that does not load
+        print(f"{ap.prog}: error: {err}", file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = summarise(run_dir)
     if args.command:
         summary["command"] = args.command
-    for name in ("metrics.csv", "config.yaml", "status.json"):
+    for name in RECORD_FILES:
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, args.out / name)
-    metrics = load_metrics(run_dir / "metrics.csv")
+    metrics = load_metrics(run_dir)
     title = f"{summary['run']} on {summary['card']} (commit {str(summary['commit'])[:10]})"
     ratio = 0.8
-    if (run_dir / "config.yaml").is_file():
+    if run.is_run():
         from omegaconf import OmegaConf
 
-        ratio = float(
-            OmegaConf.select(OmegaConf.load(run_dir / "config.yaml"), "curriculum.success_ratio", default=0.8)
-        )
+        ratio = float(OmegaConf.select(run.config(), "curriculum.success_ratio", default=0.8))
     learning_curve(metrics, args.out / "learning_curve.png", title=title, success_ratio=ratio)
     text = json.dumps(
         summary, indent=2, default=lambda v: None if isinstance(v, float) and math.isnan(v) else v

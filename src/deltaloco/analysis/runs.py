@@ -9,13 +9,13 @@ docs/tables.md for the exact schema read here) looks like::
     <root>/<name>/status.json       {"state": "running" | "finished", ...}
 
 Runs may sit at any depth below the root (a sweep folder of run folders works too); a directory
-is a run when it holds both ``config.yaml`` and ``metrics.csv``. Nothing here writes to disk.
+is a run when it holds both ``config.yaml`` and ``metrics.csv``. The files are read through
+:class:`deltaloco.rundir.RunDir`; this module checks their columns and values. Nothing here writes to disk.
 """
 
 from __future__ import annotations
 
 import functools
-import json
 import os
 import sys
 from dataclasses import dataclass, field
@@ -27,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from deltaloco.analysis.catalog import curriculum_name, encoder_label, map_tag
 from deltaloco.config import NOT_THE_EXPERIMENT, flatten, under
+from deltaloco.rundir import CONFIG, RunDir
 
 # Columns of metrics.csv this package reads; eval_sr/<terrain> columns are found by prefix.
 METRICS_REQUIRED = ("iteration", "time_iter_s", "evaluated", "checkpointed")
@@ -192,8 +193,8 @@ def _config_files(root: Path) -> list[Path]:
             continue
         seen.add(real)
         subdirs.sort()
-        if "config.yaml" in files:
-            found.append(Path(top) / "config.yaml")
+        if CONFIG in files:
+            found.append(Path(top) / CONFIG)
     return sorted(found)
 
 
@@ -208,15 +209,19 @@ def find_run_dirs(root: Path) -> list[Path]:
         rel = cfg.parent.relative_to(root)
         if any(part.startswith(".") for part in rel.parts):
             continue
-        if (cfg.parent / "metrics.csv").is_file():
+        if RunDir(cfg.parent).has_metrics():
             dirs.append(cfg.parent)
     if not dirs:
         raise FileNotFoundError(f"no run directories found under {str(root)!r}; {_expected()}")
     return dirs
 
 
-def load_metrics(path: Path) -> pd.DataFrame:
-    df = pd.read_csv(path)
+def load_metrics(run_dir: Path) -> pd.DataFrame:
+    """The run's ``metrics.csv``, checked (:data:`METRICS_REQUIRED` columns, ``eval_sr/*`` fractions) and
+    sorted by iteration."""
+    run = RunDir(run_dir)
+    path = run.metrics_path
+    df = run.read_metrics()
     missing = [c for c in METRICS_REQUIRED if c not in df.columns]
     if missing:
         raise ValueError(f"{path}: missing columns {missing}; required {list(METRICS_REQUIRED)}")
@@ -229,7 +234,7 @@ def load_metrics(path: Path) -> pd.DataFrame:
 
 def load_evals(run_dir: Path) -> pd.DataFrame:
     """All ``evals/*.csv`` of a run concatenated, with ``source_file``; empty frame if none."""
-    files = sorted((run_dir / "evals").glob("*.csv"))
+    files = RunDir(run_dir).eval_files()
     cols = list(EVALS_REQUIRED) + list(EVALS_OPTIONAL) + ["source_file"]
     if not files:
         return pd.DataFrame(columns=cols)
@@ -268,31 +273,23 @@ def latest_evals(evals: pd.DataFrame) -> pd.DataFrame:
     return df[df["source_file"] == best_file].drop(columns="_ckpt").reset_index(drop=True)
 
 
-def _hydra_choice(run_dir: Path) -> str | None:
-    hydra_file = run_dir / ".hydra" / "hydra.yaml"
-    if not hydra_file.is_file():
-        return None
-    val = _select(OmegaConf.load(hydra_file), "hydra.runtime.choices.encoder")
-    return None if val is None else str(val)
-
-
 def load_run(run_dir: Path) -> Run:
     run_dir = Path(run_dir)
-    cfg = OmegaConf.load(run_dir / "config.yaml")
-    status_file = run_dir / "status.json"
-    status = json.loads(status_file.read_text()) if status_file.is_file() else {}
+    rd = RunDir(run_dir)
+    cfg = rd.config()
+    status = rd.status()
     seed = _select(cfg, "seed")
     return Run(
         name=run_dir.name,
         path=run_dir,
         config=cfg,
-        encoder=encoder_label(cfg, _hydra_choice(run_dir)),
+        encoder=encoder_label(cfg, rd.hydra_choice("encoder")),
         map_tag=map_tag(cfg),
         curriculum=curriculum_name(cfg),
         seed=None if seed is None else int(seed),
         state=str(status.get("state", "unknown")),
         status=status,
-        metrics=load_metrics(run_dir / "metrics.csv"),
+        metrics=load_metrics(run_dir),
         evals=load_evals(run_dir),
     )
 

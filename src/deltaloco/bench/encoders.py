@@ -3,7 +3,8 @@
 ``python -m deltaloco.bench encoders [--device cuda] [--batch 4096] [--maps 26x16 41x25 81x49 161x97]
 [--variants reference fused fused+compile] [--compile-mode default] [--out DIR]`` writes ``encoders.md``
 (tables with card, commit, date), ``encoders.json`` and ``encoders.png`` into ``--out`` (default: a new
-``runs/bench/encoders-<UTC time>/``, so no run overwrites another's or the published ``results/bench``).
+``runs/bench/encoders-<UTC time>/``, so no run overwrites another's or the published ``results/bench``; named, ``results/bench`` is
+never rewritten with rows of another kind of device: :mod:`deltaloco.published`).
 
 A variant is ``reference`` or ``fused`` (every :data:`~deltaloco.config.ENCODER_EXECUTION_KEYS` of
 the encoder set to that value, e.g. DELTA's ``sampler``; an encoder without such options computes the
@@ -38,6 +39,7 @@ from deltaloco.models.common import instantiate_encoder
 from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.obs_layout import MapSpec
 from deltaloco.provenance import device_name, git_commit
+from deltaloco.published import check_published_rows
 
 DEFAULT_MAPS = ("26x16", "41x25", "81x49", "161x97")
 BASELINE = "ame"
@@ -232,6 +234,7 @@ def run(
     specs = [parse_map(m) for m in maps]
     dev = torch.device(resolve_device(device))
     card, commit = device_name(dev), git_commit()
+    check_published_rows(Path(out) / "encoders.json", card)  # before measuring anything
     rows: list[dict] = []
     measured: dict[tuple, dict] = {}  # (encoder, map, options, compiled) -> the row that measured it
     total = len(specs) * len(encoders) * len(variants)

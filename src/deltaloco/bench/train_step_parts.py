@@ -362,8 +362,8 @@ def measure_iterations(
 ) -> None:
     """Collect and learn seconds of rsl-rl's training loop with the real environment, per variant (one
     environment per map and environment config, reused by the variants that share it)."""
-    from deltaloco.rl.logging import MetricsTable
     from deltaloco.rl.runner import DeltaRunner
+    from deltaloco.rundir import MetricsTable
     from deltaloco.train import build_env, rsl_rl_config
 
     envs: dict[str, Any] = {}
@@ -392,10 +392,11 @@ def measure_iterations(
                 run_cfg["save_interval"] = 10**9
                 with contextlib.redirect_stdout(io.StringIO()):
                     runner = DeltaRunner(
-                        envs[key], run_cfg, run_dir=Path(tmp), device=st.device, status={}, metrics=metrics,
+                        envs[key], run_cfg, run_dir=Path(tmp), device=st.device,
                         print_every=10**9, compile_mode=cfg.train.get("compile"),
                         compile_scope=cfg.train.get("compile_scope") or "encoder",
                     )  # fmt: skip
+                    runner.open_records(status={}, metrics=metrics)
                     runner.learn(st.warmup_iterations + st.iterations)
                 rows = metrics.rows[st.warmup_iterations :]
                 collect = statistics.median(float(r["time_collect_s"]) for r in rows)

@@ -3,25 +3,18 @@ checks and CPU latency (``python -m deltaloco.export``; see docs/export.md)."""
 
 from deltaloco.deploy.onnx_export import export_onnx, onnx_session
 from deltaloco.deploy.parity import ParityReport, check_parity, random_inputs
-from deltaloco.deploy.policy import (
-    DeployablePolicy,
-    PolicySource,
-    build_actor,
-    load_actor,
-    resolve_source,
-)
+from deltaloco.deploy.policy import DeployablePolicy, Policy, build_actor, load_policy
 from deltaloco.deploy.torchscript_export import export_torchscript
 
 __all__ = [
     "DeployablePolicy",
     "ParityReport",
-    "PolicySource",
+    "Policy",
     "build_actor",
     "check_parity",
     "export_onnx",
     "export_torchscript",
-    "load_actor",
+    "load_policy",
     "onnx_session",
     "random_inputs",
-    "resolve_source",
 ]

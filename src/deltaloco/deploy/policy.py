@@ -7,26 +7,22 @@ itself, ``deltaloco.models.map_norm``), the MLP head and the distribution's dete
 Gaussian's mean). The forward pass is exactly ``TerrainModel.forward(obs)`` with
 ``obs = cat([p, M.flatten()])``, without the stochastic part.
 
-:func:`build_actor` constructs the actor the way ``deltaloco.train`` does (rsl-rl's
-``construct_algorithm``: ``resolve_class(train.runner.actor)`` called with the observation groups and
-12 actions), so a checkpoint's ``actor_state_dict`` loads into it strictly; no env is needed.
+The trained actor itself comes from :func:`deltaloco.rundir.load_policy` (the one checkpoint loader; it
+builds the actor the way ``deltaloco.train`` does with :func:`deltaloco.rundir.build_actor`, no env needed).
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
-from pathlib import Path
 
 import torch
-from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDict
 from torch import nn
 
 from deltaloco.models.terrain_model import TerrainModel, export_copy
-from deltaloco.obs_layout import MAP_CHANNELS, NUM_JOINTS, PROPRIO_DIM, MapSpec
+from deltaloco.obs_layout import MAP_CHANNELS, PROPRIO_DIM
+from deltaloco.rundir import NUM_ACTIONS, Policy, build_actor, load_policy
 
-NUM_ACTIONS = NUM_JOINTS
+__all__ = ["NUM_ACTIONS", "DeployablePolicy", "Policy", "build_actor", "load_policy"]
 
 
 class DeployablePolicy(nn.Module):
@@ -89,87 +85,3 @@ class DeployablePolicy(nn.Module):
         """Same as :meth:`forward` for a flat observation ``(B, 48 + H*W*3)`` (the env's layout)."""
         proprio = obs[:, :PROPRIO_DIM]
         return self(proprio, obs[:, PROPRIO_DIM:].reshape(-1, self.map_rows, self.map_cols, MAP_CHANNELS))
-
-
-def _actor_cfg(cfg: DictConfig) -> tuple[dict, dict[str, list[str]]]:
-    from deltaloco.train import rsl_rl_config
-
-    runner = rsl_rl_config(cfg)
-    if "actor" not in runner:
-        raise ValueError("the config has no train.runner.actor section; not a deltaloco training config")
-    groups = {str(k): [str(g) for g in v] for k, v in runner.get("obs_groups", {}).items()}
-    groups.setdefault("actor", ["policy"])
-    groups.setdefault("critic", groups["actor"])
-    return runner["actor"], groups
-
-
-def build_actor(cfg: DictConfig) -> TerrainModel:
-    """A freshly initialised actor of the composed (or a run's stored) config, on the CPU, eval mode.
-
-    Mirrors rsl-rl's ``PPO.construct_algorithm``: the class from ``train.runner.actor.class_name``,
-    called with a zero observation ``TensorDict`` of every group (width ``48 + H*W*3``), the resolved
-    observation groups, the set ``"actor"`` and 12 outputs.
-    """
-    from rsl_rl.utils import resolve_class
-
-    actor_cfg, groups = _actor_cfg(cfg)
-    width = MapSpec.from_config(cfg.map).obs_dim
-    names = sorted({g for v in groups.values() for g in v})
-    obs = TensorDict({g: torch.zeros(1, width) for g in names}, batch_size=[1])
-    actor_class, kwargs = resolve_class(actor_cfg)
-    actor = actor_class(obs, groups, "actor", NUM_ACTIONS, **kwargs)
-    if not isinstance(actor, TerrainModel):
-        raise ValueError(
-            f"train.runner.actor.class_name builds {type(actor).__name__}; export needs "
-            "deltaloco.models.terrain_model:TerrainModel"
-        )
-    return actor.eval()
-
-
-@dataclass(frozen=True)
-class PolicySource:
-    """Where a policy comes from: the run directory, its stored config and the checkpoint file."""
-
-    run_dir: Path
-    checkpoint: Path
-    iteration: int
-    cfg: DictConfig
-
-
-def resolve_source(path: str | Path) -> PolicySource:
-    """A run directory (its latest ``checkpoints/model_<it>.pt``) or a checkpoint file inside one.
-
-    Raises:
-        FileNotFoundError: the path, the run's ``config.yaml`` or any checkpoint is missing.
-    """
-    from deltaloco.rl.runner import latest_checkpoint
-
-    path = Path(path).expanduser().resolve()
-    if path.is_dir():
-        run_dir = path
-        checkpoint, iteration = latest_checkpoint(run_dir)
-    elif path.is_file():
-        checkpoint = path
-        # checkpoints live in <run>/checkpoints/model_<it>.pt (docs/architecture.md)
-        run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-        stem = path.stem.removeprefix("model_")
-        iteration = int(stem) if stem.isdigit() else -1
-    else:
-        raise FileNotFoundError(f"{path}: neither a run directory nor a checkpoint file")
-    config = run_dir / "config.yaml"
-    if not config.is_file():
-        raise FileNotFoundError(
-            f"{config} not found: a policy needs the run's stored config (run dirs have config.yaml)"
-        )
-    cfg = OmegaConf.load(config)
-    return PolicySource(run_dir=run_dir, checkpoint=checkpoint, iteration=iteration, cfg=cfg)  # type: ignore[arg-type]
-
-
-def load_actor(source: PolicySource) -> TerrainModel:
-    """The actor of ``source.cfg`` with the checkpoint's ``actor_state_dict`` loaded strictly (CPU, eval)."""
-    actor = build_actor(source.cfg)
-    state = torch.load(source.checkpoint, map_location="cpu", weights_only=False)
-    if not isinstance(state, dict) or "actor_state_dict" not in state:
-        raise ValueError(f"{source.checkpoint} is not an rsl-rl checkpoint (no 'actor_state_dict')")
-    actor.load_state_dict(state["actor_state_dict"], strict=True)
-    return actor.eval()

@@ -234,11 +234,11 @@ def make_figures(
     eval_overrides: Sequence[str] = (),
 ) -> list[Path]:
     """The figures of ``only`` for a run (the gallery alone needs no run: it uses the default config)."""
-    from deltaloco.config import compose, resolve_device
-    from deltaloco.evaluate import load_eval_config, load_run_config
+    from deltaloco.config import compose, load_eval_config, resolve_device
     from deltaloco.evaluation.protocol import resolve_checkpoint
     from deltaloco.evaluation.suites import EvalContext
     from deltaloco.provenance import device_name, git_commit
+    from deltaloco.rundir import load_run_config
 
     ecfg = load_eval_config(eval_overrides)
     out_dir = Path(out if out is not None else ecfg.figures.out)

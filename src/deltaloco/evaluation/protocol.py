@@ -96,7 +96,7 @@ def load_actor(cfg: Any, checkpoint: Path, env: Any, device: str) -> torch.nn.Mo
     """
     from rsl_rl.runners import OnPolicyRunner
 
-    from deltaloco.train import rsl_rl_config
+    from deltaloco.config import rsl_rl_config
 
     # rsl-rl prints both models on construction; evaluation output stays readable without them.
     with contextlib.redirect_stdout(io.StringIO()):

@@ -1,4 +1,4 @@
-"""Run-directory bookkeeping: ``metrics.csv``, ``status.json``, progress lines and the log writers.
+"""Progress lines and the external log writers (the run's own files: :mod:`deltaloco.rundir`).
 
 Log writers are chosen by ``conf/logger/<name>.yaml`` (rsl-rl's ``cfg["logger"]``): ``none``
 (:class:`NullWriter`), ``tensorboard`` (rsl-rl's SummaryWriter) or ``wandb`` (:class:`WandbWriter`).
@@ -6,9 +6,6 @@ Log writers are chosen by ``conf/logger/<name>.yaml`` (rsl-rl's ``cfg["logger"]`
 
 from __future__ import annotations
 
-import csv
-import json
-import math
 import os
 import time
 from collections.abc import Mapping
@@ -18,6 +15,7 @@ from typing import Any
 
 from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.wandb_log_writer import WandbLogWriter
+from torch.utils.tensorboard import SummaryWriter
 
 
 class NullWriter(LogWriter):
@@ -30,106 +28,91 @@ class NullWriter(LogWriter):
         pass
 
 
-class WandbWriter(WandbLogWriter):
-    """rsl-rl's W&B writer with a ``mode``: ``online``, ``offline`` or ``auto`` (online only when a W&B
-    API key is configured, i.e. ``WANDB_API_KEY`` is set or ``wandb login`` was run)."""
-
-    def __init__(self, log_dir: str, project_name: str, mode: str = "auto") -> None:
-        valid = ("auto", "online", "offline")
-        if mode not in valid:
-            raise ValueError(f"wandb mode must be one of {list(valid)}, got {mode!r}")
-        if mode == "auto":
-            mode = "online" if _wandb_logged_in() else "offline"
-        os.environ.setdefault("WANDB_MODE", mode)
-        os.environ.setdefault("WANDB_DIR", log_dir)
-        super().__init__(log_dir, project_name)
+WANDB_MODES = ("auto", "online", "offline")
 
 
-def _wandb_logged_in() -> bool:
+def wandb_logged_in() -> bool:
+    """Whether W&B credentials are configured (``WANDB_API_KEY``, ``wandb login``'s netrc entry or a W&B
+    settings file), asked without a prompt and without the network."""
     if os.environ.get("WANDB_API_KEY"):
         return True
-    try:
-        import wandb
+    import wandb
 
-        return bool(wandb.api.api_key)
-    except Exception:  # noqa: BLE001 - any failure to ask wandb means "not logged in"
+    try:
+        return bool(wandb.login(prompt=False, verify=False))
+    except TypeError:  # a wandb without login(prompt=): its netrc entry is what `wandb login` writes
+        import netrc
+
+        try:
+            return netrc.netrc().authenticators("api.wandb.ai") is not None
+        except (OSError, netrc.NetrcParseError):
+            return False
+    except Exception:  # noqa: BLE001 - a wandb that cannot tell means "not logged in": stay offline
         return False
 
 
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return str(int(value))
-    if isinstance(value, float):
-        return "" if math.isnan(value) else repr(value)
-    return str(value)
+def wandb_mode(mode: str) -> str:
+    """``online`` or ``offline`` for ``logger.mode`` (``auto``: online only when :func:`wandb_logged_in`)."""
+    if mode not in WANDB_MODES:
+        raise ValueError(f"logger.mode={mode!r}; valid values: {', '.join(WANDB_MODES)}")
+    if mode == "auto":
+        return "online" if wandb_logged_in() else "offline"
+    return mode
 
 
-class MetricsTable:
-    """``metrics.csv``: one row per iteration; new columns rewrite the file with the widened header.
+class WandbWriter(WandbLogWriter):
+    """rsl-rl's W&B writer (scalars to W&B and to TensorBoard files) with a ``mode``: ``online``,
+    ``offline`` or ``auto`` (online only when logged in, see :func:`wandb_logged_in`). Offline, nothing
+    goes over the network and no login is asked for: the run is kept under ``<run>/wandb/offline-run-*``
+    and uploaded later with ``wandb sync <that folder>`` (:meth:`record` says which). The mode is handed
+    to ``wandb.init`` itself, not through the environment, so one process can train several runs."""
 
-    Args:
-        path: the CSV file.
-        keep_upto: on resume, keep the existing rows with ``iteration <= keep_upto`` (rows after the
-            checkpoint belong to lost progress) and continue after them; None starts a new file.
-    """
+    def __init__(self, log_dir: str, project_name: str, mode: str = "auto") -> None:
+        import wandb
 
-    def __init__(self, path: Path, *, keep_upto: int | None = None) -> None:
-        self.path = Path(path)
-        self.columns: list[str] = []
-        self.rows: list[dict[str, str]] = []
-        if keep_upto is not None and self.path.is_file():
-            with self.path.open(newline="") as f:
-                reader = csv.DictReader(f)
-                self.columns = list(reader.fieldnames or [])
-                self.rows = [r for r in reader if int(float(r["iteration"])) <= keep_upto]
-        self._rewrite()
+        self.mode = wandb_mode(mode)
+        SummaryWriter.__init__(self, log_dir, flush_secs=10)
+        self.run = wandb.init(
+            project=project_name,
+            entity=os.environ.get("WANDB_USERNAME"),
+            name=os.path.split(log_dir)[-1],
+            dir=log_dir,
+            mode=self.mode,
+            config={"log_dir": log_dir},
+        )
+        self.logged_videos: set[str] = set()
 
-    def append(self, row: Mapping[str, Any]) -> None:
-        cells = {k: _cell(v) for k, v in row.items()}
-        new = [k for k in cells if k not in self.columns]
-        self.rows.append(cells)
-        if new:
-            self.columns.extend(new)
-            self._rewrite()
-            return
-        with self.path.open("a", newline="") as f:
-            csv.DictWriter(f, fieldnames=self.columns, restval="").writerow(cells)
-
-    def _rewrite(self) -> None:
-        tmp = self.path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=self.columns, restval="")
-            if self.columns:
-                writer.writeheader()
-            writer.writerows(self.rows)
-        tmp.replace(self.path)
-
-
-def write_status(path: Path, status: Mapping[str, Any]) -> None:
-    """Atomically write ``status.json``."""
-    tmp = Path(path).with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(dict(status), indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
-
-
-def read_status(path: Path) -> dict[str, Any]:
-    return json.loads(Path(path).read_text()) if Path(path).is_file() else {}
+    def record(self) -> dict[str, Any]:
+        """Where the W&B run is (``status.json`` ``log_writer``): its mode, and offline the folder and the
+        command that uploads it; online its URL."""
+        out: dict[str, Any] = {"writer": "wandb", "mode": self.mode}
+        if self.mode == "offline":
+            folder = str(Path(self.run.settings.sync_dir).resolve())
+            out.update(dir=folder, sync=f"wandb sync {folder}")
+            out["message"] = f"W&B offline (not logged in): {folder}; upload it later with: {out['sync']}"
+        else:
+            out.update(url=self.run.url)
+            out["message"] = f"W&B run: {self.run.url}"
+        return out
 
 
 class Progress:
-    """ETA from the mean time of plain iterations (neither evaluated nor checkpointed)."""
+    """ETA from the mean time of plain iterations (neither evaluated nor checkpointed), leaving out the
+    first iteration of the process (``first``), which compiles kernels and captures graphs (2-27 s where
+    a plain iteration takes 1.5-2.5 s on an H100; minutes on a CPU)."""
 
-    def __init__(self, total: int) -> None:
+    def __init__(self, total: int, *, first: int | None = None) -> None:
         self.total = total
+        self.first = first
         self.plain_time = 0.0
         self.plain_count = 0
         self.other_time = 0.0
         self.other_count = 0
         self.start = time.time()
 
-    def add(self, seconds: float, plain: bool) -> None:
+    def add(self, seconds: float, plain: bool, iteration: int | None = None) -> None:
+        if iteration is not None and iteration == self.first:
+            return  # the warm-up iteration says nothing about the others
         if plain:
             self.plain_time += seconds
             self.plain_count += 1
@@ -137,16 +120,22 @@ class Progress:
             self.other_time += seconds
             self.other_count += 1
 
-    def mean_iteration_s(self) -> float:
+    def mean_iteration_s(self) -> float | None:
+        """Mean seconds per iteration (None before any iteration but the warm-up one)."""
         if self.plain_count:
             return self.plain_time / self.plain_count
-        return self.other_time / max(self.other_count, 1)
+        if self.other_count:
+            return self.other_time / self.other_count
+        return None
 
-    def eta(self, it: int) -> timedelta:
-        return timedelta(seconds=int(self.mean_iteration_s() * max(self.total - it - 1, 0)))
+    def eta(self, it: int) -> timedelta | None:
+        mean = self.mean_iteration_s()
+        if mean is None:
+            return None
+        return timedelta(seconds=int(mean * max(self.total - it - 1, 0)))
 
 
-def progress_line(row: Mapping[str, Any], total: int, eta: timedelta, terrain_types: list[str]) -> str:
+def progress_line(row: Mapping[str, Any], total: int, eta: timedelta | None, terrain_types: list[str]) -> str:
     """One console line: iteration, env-steps/s, times, reward, mean stage per terrain, ETA."""
     parts = [
         f"it {row['iteration']}/{total}",
@@ -161,34 +150,7 @@ def progress_line(row: Mapping[str, Any], total: int, eta: timedelta, terrain_ty
         parts.append("stage " + " ".join(stages))
     if row.get("evaluated") and "eval_mean_sr" in row:
         parts.append(f"eval SR {row['eval_mean_sr']:.3f}")
-    parts.append(f"ETA {eta}")
+    parts.append(
+        f"ETA {eta}" if eta is not None else "ETA after the next iteration (this one compiled kernels)"
+    )
     return " | ".join(parts)
-
-
-SEGMENT_KEYS = ("device", "device_name", "commit", "host", "machine", "world_size", "cuda_graph")
-"""What ``status.json`` records per process that trained a run (its top-level copies are the latest's)."""
-
-
-def record_segment(status: dict[str, Any], *, first_iteration: int, fields: Mapping[str, Any]) -> None:
-    """Append this process to ``status["segments"]``, the provenance of every stretch of a run.
-
-    A run resumed on other machines or at other commits keeps, per segment, ``first_iteration``,
-    ``last_iteration`` (set when the next segment starts; the last segment's end is ``status["iteration"]``),
-    ``started`` and the :data:`SEGMENT_KEYS`. Segments whose iterations a resume from an older checkpoint
-    discarded are dropped, an overlapping one is cut at ``first_iteration - 1``. A ``status.json`` written
-    before segments existed gets its one earlier segment from the top-level fields about to be replaced,
-    marked ``reconstructed: true``: those fields are the last earlier process's, so iterations that an
-    even earlier process trained (on another card, at another commit) are attributed to it too.
-    """
-    segments = [dict(seg) for seg in status.get("segments", [])]
-    if not segments and first_iteration > 0 and status.get("commit") is not None:
-        old = {k: status[k] for k in SEGMENT_KEYS if k in status}
-        segments.append(
-            {"first_iteration": 0, "started": status.get("started"), **old, "reconstructed": True}
-        )
-    segments = [seg for seg in segments if int(seg.get("first_iteration", 0)) < first_iteration]
-    if segments:
-        segments[-1]["last_iteration"] = first_iteration - 1
-    now = time.strftime("%Y-%m-%dT%H:%M:%S")
-    segments.append({"first_iteration": int(first_iteration), "started": now, **fields})
-    status["segments"] = segments

@@ -6,6 +6,9 @@
   a progress line, log-writer scalars and ``status.json``, and runs the periodic evaluation;
 - ``save``/``load`` put checkpoints in ``<run>/checkpoints/model_<it>.pt`` with the curriculum state.
 
+The run directory (:class:`deltaloco.rundir.RunDir`) is not touched until :meth:`DeltaRunner.open_records`
+hands the runner its ``status.json`` and ``metrics.csv``: building a runner writes nothing.
+
 Multi-GPU (torchrun, rsl-rl's own support): every rank runs the same loop on its own GPU; only rank 0
 writes the run directory (metrics, status, checkpoints) and evaluates, and rank 0's clock (and rank 0's
 stop request) decides an early stop so that all ranks leave after the same iteration.
@@ -29,7 +32,8 @@ from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
 from deltaloco.models.terrain_model import compile_models
-from deltaloco.rl.logging import MetricsTable, Progress, progress_line, write_status
+from deltaloco.rl.logging import Progress, progress_line
+from deltaloco.rundir import MetricsTable, RunDir
 
 
 class TrainingStopped(Exception):  # noqa: N818 - a control-flow signal, not an error
@@ -69,19 +73,29 @@ def _mean(values: list[torch.Tensor | float]) -> float:
 class RunLogger(Logger):
     """rsl-rl ``Logger`` whose ``log`` writes ``metrics.csv`` / ``status.json`` and prints one line."""
 
-    def __init__(
-        self, *, runner: DeltaRunner, metrics: MetricsTable | None, status: dict[str, Any], **kwargs: Any
-    ) -> None:
+    def __init__(self, *, runner: DeltaRunner, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         # rsl-rl would diff the repository around its own install; only ours is of interest.
         self.git_status_repos = []
         self.runner = runner
-        self.metrics = metrics
-        self.status = status
+        self.metrics: MetricsTable | None = None  # set by DeltaRunner.open_records (rank 0)
+        self.status: dict[str, Any] = {}
         self.progress: Progress | None = None
         self.env_steps_offset = 0  # env steps before this process (resume)
         self._reward_sum = torch.zeros((), device=self.device)
         self._reward_steps = 0
+
+    def init_logging_writer(self) -> None:
+        """rsl-rl's writer set-up; a writer that can say where its files go (``record()``: W&B's offline
+        folder and sync command, or its URL) has that put in ``status.json`` as ``log_writer``."""
+        super().init_logging_writer()
+        record = getattr(self.writer, "record", None)
+        if callable(record) and self.runner.is_main and self.metrics is not None:
+            self.status["log_writer"] = record()
+            self.runner.run.write_status(self.status)
+            line = self.status["log_writer"].get("message")
+            if line:
+                print(f"[deltaloco.train] {line}", flush=True)
 
     def process_env_step(self, rewards, dones, extras, intrinsic_rewards=None) -> None:  # noqa: ANN001
         super().process_env_step(rewards, dones, extras, intrinsic_rewards)
@@ -112,7 +126,7 @@ class RunLogger(Logger):
                 raise runner.stop_exception(it, stop)
             return
         if self.progress is None or self.progress.total != total_it:
-            self.progress = Progress(total_it)
+            self.progress = Progress(total_it, first=start_it)
         steps = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size
         self.tot_timesteps += steps
         iter_time = collect_time + learn_time
@@ -153,7 +167,7 @@ class RunLogger(Logger):
             for key, value in row.items():
                 if isinstance(value, (int, float)) and not isinstance(value, bool) and key != "iteration":
                     self.writer.add_scalar(key, value, it)
-        self.progress.add(iter_time, plain=not (evaluated or checkpointed))
+        self.progress.add(iter_time, plain=not (evaluated or checkpointed), iteration=it)
         self.status.update(
             state="running",
             iteration=it,
@@ -162,7 +176,7 @@ class RunLogger(Logger):
             mean_iteration_s=self.progress.mean_iteration_s(),
             updated=time.strftime("%Y-%m-%dT%H:%M:%S"),
         )
-        write_status(runner.run_dir / "status.json", self.status)
+        runner.run.write_status(self.status)
         if (it - start_it) % runner.print_every == 0 or it == total_it - 1:
             types = list(getattr(curriculum, "terrain_types", ()))
             print(progress_line(row, total_it, self.progress.eta(it), types), flush=True)
@@ -170,7 +184,7 @@ class RunLogger(Logger):
         self._reward_sum.zero_()
         self._reward_steps = 0
         if stop is not None:
-            runner.save(str(runner.checkpoint_dir / f"model_{it}.pt"))
+            runner.save(str(runner.run.checkpoint_path(it)))
             raise runner.stop_exception(it, stop)
 
 
@@ -180,10 +194,8 @@ class DeltaRunner(OnPolicyRunner):
     Args:
         env: the rsl-rl VecEnv (may expose ``curriculum``: a :class:`deltaloco.curriculum.StageCurriculum`).
         train_cfg: rsl-rl runner config (a private deep copy is made).
-        run_dir: the run directory (exists).
+        run_dir: the run directory (it need not exist yet: nothing is written before :meth:`open_records`).
         device: torch device of the learner.
-        status: initial ``status.json`` content (run name, device, commit...).
-        metrics: the run's ``metrics.csv`` (None on ranks > 0, which write nothing).
         evaluator: optional :data:`Evaluator`, called every ``eval_interval`` iterations.
         print_every: progress line every this many iterations.
         max_wall_s: optional wall-clock budget [s]; when an iteration ends past it, the runner checkpoints
@@ -203,8 +215,6 @@ class DeltaRunner(OnPolicyRunner):
         *,
         run_dir: Path,
         device: str,
-        status: dict[str, Any],
-        metrics: MetricsTable | None,
         evaluator: Evaluator | None = None,
         eval_interval: int = 50,
         print_every: int = 1,
@@ -221,12 +231,10 @@ class DeltaRunner(OnPolicyRunner):
         super().__init__(env, copy.deepcopy(train_cfg), log_dir=str(run_dir), device=device)
         if compile_mode is not None:
             compile_models(self.alg.actor, self.alg.critic, mode=compile_mode, scope=compile_scope)
-        self.run_dir = Path(run_dir)
-        self.checkpoint_dir = self.run_dir / "checkpoints"
-        if self.is_main:
-            self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
-        elif metrics is not None or evaluator is not None:
-            raise ValueError("ranks > 0 write no metrics and run no evaluator: pass None for both")
+        self.run = RunDir(run_dir)
+        self.run_dir = self.run.path
+        if not self.is_main and evaluator is not None:
+            raise ValueError("ranks > 0 run no evaluator: pass None")
         self.evaluator = evaluator
         self.eval_interval = int(eval_interval)
         self.print_every = int(print_every)
@@ -237,8 +245,6 @@ class DeltaRunner(OnPolicyRunner):
         )
         self.logger = RunLogger(
             runner=self,
-            metrics=metrics,
-            status=status,
             log_dir=str(run_dir),
             cfg=self.cfg,
             env_cfg=self.env.cfg,
@@ -248,6 +254,14 @@ class DeltaRunner(OnPolicyRunner):
             gpu_global_rank=self.gpu_global_rank,
             device=self.device,
         )
+
+    def open_records(self, *, status: dict[str, Any], metrics: MetricsTable) -> None:
+        """Rank 0: the run's ``status.json`` content and ``metrics.csv`` writer, from now on updated every
+        iteration (the run directory exists from here on)."""
+        if not self.is_main:
+            raise ValueError("ranks > 0 keep no records")
+        self.logger.status = status  # type: ignore[attr-defined]
+        self.logger.metrics = metrics  # type: ignore[attr-defined]
 
     @property
     def is_main(self) -> bool:
@@ -291,7 +305,8 @@ class DeltaRunner(OnPolicyRunner):
         (rank 0 only)."""
         if not self.is_main:
             return
-        target = self.checkpoint_dir / Path(path).name
+        target = self.run.checkpoint_dir / Path(path).name
+        target.parent.mkdir(parents=True, exist_ok=True)
         infos = dict(infos or {})
         curriculum = getattr(self.env, "curriculum", None)
         if curriculum is not None:
@@ -300,7 +315,7 @@ class DeltaRunner(OnPolicyRunner):
         status = self.logger.status  # type: ignore[attr-defined]
         status["last_checkpoint"] = str(target.relative_to(self.run_dir))
         status["last_checkpoint_iteration"] = self.current_learning_iteration
-        write_status(self.run_dir / "status.json", status)
+        self.run.write_status(status)
 
     def load(
         self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
@@ -349,16 +364,3 @@ def stop_on_signals(runner: DeltaRunner, signals: tuple[str, ...] = ("SIGINT", "
         yield
     finally:
         restore()
-
-
-def latest_checkpoint(run_dir: Path) -> tuple[Path, int]:
-    """``(path, iteration)`` of the highest ``checkpoints/model_<it>.pt``; FileNotFoundError if none."""
-    found = []
-    for p in (Path(run_dir) / "checkpoints").glob("model_*.pt"):
-        stem = p.stem.removeprefix("model_")
-        if stem.isdigit():
-            found.append((int(stem), p))
-    if not found:
-        raise FileNotFoundError(f"no checkpoints/model_<it>.pt in {run_dir}")
-    it, path = max(found)
-    return path, it
