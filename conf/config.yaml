@@ -1,5 +1,5 @@
-# Root config: defaults only. Each group is one concern; pick options on the command line,
-# e.g. `python -m deltaloco.train encoder=delta map=high`.
+# Root config: the defaults list, two top-level values and Hydra's output settings. Each group is one
+# concern; pick options on the command line, e.g. `python -m deltaloco.train encoder=delta map=high`.
 defaults:
   - encoder: delta
   - map: std

@@ -220,13 +220,9 @@ class RunDir:
             if m is None:
                 raise ValueError(f"{target}: a checkpoint file must be named model_<iteration>.pt")
             ckpt = Checkpoint(int(m.group(1)), p)
-            run = cls(ckpt.run_dir)
-        else:
-            run = cls(p)
-            run.require()
-            ckpt = run.checkpoint(iteration)
-        run.require()
-        return run, ckpt
+            return cls(ckpt.run_dir).require(), ckpt
+        run = cls(p).require()
+        return run, run.checkpoint(iteration)
 
     # ---- config ----------------------------------------------------------------------------------------
     def config(self, overrides: Sequence[str] = ()) -> DictConfig:

@@ -31,7 +31,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, open_dict, read_write
 
 from deltaloco.config import conf_dir
-from deltaloco.train import RunConflict, plan_run
+from deltaloco.rl.plan import RunConflict, plan_run
 
 SWEEP_GROUP = "sweep"
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"

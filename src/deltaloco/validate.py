@@ -49,13 +49,15 @@ def check_int(cfg: DictConfig, key: str, *, minimum: int, nullable: bool = False
         raise UsageError(f"{key}={value!r}: must be {allowed}{note}")
 
 
-def check_positive(cfg: DictConfig, key: str, *, nullable: bool = False, unit: str = "") -> None:
-    """``key`` holds a number > 0 (or null when ``nullable``)."""
+def check_positive(
+    cfg: DictConfig, key: str, *, nullable: bool = False, unit: str = "", zero: bool = False
+) -> None:
+    """``key`` holds a number > 0 (>= 0 when ``zero``; or null when ``nullable``)."""
     value = _value(cfg, key)
     if value is _MISSING or (value is None and nullable):
         return
-    if not _is_number(value) or not value > 0:
-        allowed = f"a number > 0{unit}" + (" or null" if nullable else "")
+    if not _is_number(value) or not (value >= 0 if zero else value > 0):
+        allowed = f"a number {'>=' if zero else '>'} 0{unit}" + (" or null" if nullable else "")
         raise UsageError(f"{key}={value!r}: must be {allowed}")
 
 
@@ -138,7 +140,7 @@ def check_train_config(cfg: DictConfig, *, choices: Mapping[str, str] | None = N
     check_int(cfg, "train.max_iterations", minimum=1)
     check_int(cfg, "train.eval_interval", minimum=1)
     check_int(cfg, "train.print_every", minimum=1)
-    check_positive(cfg, "train.max_wall_s", nullable=True, unit=" [s]")
+    check_positive(cfg, "train.max_wall_s", nullable=True, unit=" [s]", zero=True)  # 0: one iteration
     check_choice(cfg, "train.compile", COMPILE_MODES, nullable=True)
     check_choice(cfg, "train.compile_scope", COMPILE_SCOPES)
     check_choice(cfg, "train.matmul_precision", ("highest", "high", "medium"))

@@ -1,5 +1,7 @@
 from datetime import timedelta
 
+import pytest
+
 from deltaloco.rl.logging import Progress, progress_line
 
 
@@ -42,3 +44,52 @@ def test_the_eta_leaves_out_the_first_iteration_of_the_process():
     p.add(2.0, plain=True, iteration=41)
     p.add(4.0, plain=True, iteration=42)
     assert p.mean_iteration_s() == 3.0 and p.eta(42) == timedelta(seconds=3 * 57)
+
+
+def test_wandb_mode_is_online_only_with_credentials(monkeypatch):
+    from deltaloco.rl.logging import wandb_mode
+
+    monkeypatch.setenv("WANDB_API_KEY", "x" * 40)
+    assert wandb_mode("auto") == "online"
+    assert wandb_mode("offline") == "offline" and wandb_mode("online") == "online"
+    with pytest.raises(ValueError, match="logger.mode='cloud'; valid values: auto, online, offline"):
+        wandb_mode("cloud")
+
+
+def _no_wandb_credentials(tmp_path) -> dict:
+    """This process's environment without any W&B credentials, and with W&B's server unreachable."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("WANDB_")}
+    env.update(
+        NETRC=str(tmp_path / "no-netrc"),  # not `wandb login`-ed
+        WANDB_CONFIG_DIR=str(tmp_path / "wandb-config"),  # no settings file with a key
+        WANDB_BASE_URL="http://127.0.0.1:9",  # nothing listens: any network use would fail
+    )
+    return env
+
+
+@pytest.mark.slow
+def test_logger_wandb_trains_offline_without_login_or_network(tmp_path):
+    """``python -m deltaloco.train train=smoke logger=wandb`` with the installed wandb, not logged in and
+    without a network: it trains, keeps the W&B run offline in the run folder and says how to upload it."""
+    import json
+    import subprocess
+    import sys
+
+    runs = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "deltaloco.train", "train=smoke", "encoder=mlp", "logger=wandb"]
+    cmd += [f"train.runs_dir={runs}", "train.runner.num_steps_per_env=4"]
+    done = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path, env=_no_wandb_credentials(tmp_path)
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    (run,) = runs.iterdir()
+    status = json.loads((run / "status.json").read_text())
+    assert status["state"] == "finished"
+    writer = status["log_writer"]
+    assert writer["mode"] == "offline" and writer["sync"] == f"wandb sync {writer['dir']}"
+    offline = run / "wandb" / writer["dir"].rsplit("/", 1)[-1]
+    assert offline.name.startswith("offline-run-") and list(offline.glob("*.wandb"))
+    assert f"upload it later with: wandb sync {writer['dir']}" in done.stdout  # said during the run
+    assert f"upload with: wandb sync {writer['dir']}" in done.stdout  # and in its last lines

@@ -13,6 +13,7 @@ from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
+from omegaconf import OmegaConf
 from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.wandb_log_writer import WandbLogWriter
 from torch.utils.tensorboard import SummaryWriter
@@ -81,6 +82,25 @@ class WandbWriter(WandbLogWriter):
             config={"log_dir": log_dir},
         )
         self.logged_videos: set[str] = set()
+
+    def store_config(self, env_cfg: Any, train_cfg: dict) -> None:
+        """Both configs into the W&B run (rsl-rl's version accepts only dataclasses or ``to_dict()``
+        objects as ``env_cfg``; ours is a mapping)."""
+        import dataclasses
+
+        if isinstance(env_cfg, Mapping):
+            env = (
+                OmegaConf.to_container(env_cfg, resolve=True)
+                if OmegaConf.is_config(env_cfg)
+                else dict(env_cfg)
+            )
+        elif hasattr(env_cfg, "to_dict"):
+            env = env_cfg.to_dict()
+        elif dataclasses.is_dataclass(env_cfg) and not isinstance(env_cfg, type):
+            env = dataclasses.asdict(env_cfg)
+        else:
+            env = str(env_cfg)
+        self.run.config.update({"train_cfg": train_cfg, "env_cfg": env}, allow_val_change=True)
 
     def record(self) -> dict[str, Any]:
         """Where the W&B run is (``status.json`` ``log_writer``): its mode, and offline the folder and the
