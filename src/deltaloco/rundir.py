@@ -96,6 +96,16 @@ def _reason(err: BaseException, lines: int = 2) -> str:
     return reason if len(reason) <= 240 else reason[:237] + "..."
 
 
+def checkpoints_in(folder: Path) -> list[Checkpoint]:
+    """The ``model_<it>.pt`` files directly in ``folder`` (a run's ``checkpoints/``), oldest first."""
+    found = []
+    for p in Path(folder).glob("model_*.pt"):
+        m = _CKPT.match(p.name)
+        if m is not None:
+            found.append(Checkpoint(int(m.group(1)), p))
+    return sorted(found)
+
+
 def read_checkpoint(path: Path, *, map_location: str = "cpu") -> dict[str, Any]:
     """The content of an rsl-rl checkpoint file.
 
@@ -309,12 +319,7 @@ class RunDir:
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoints(self) -> list[Checkpoint]:
         """Every ``checkpoints/model_<it>.pt``, oldest first."""
-        found = []
-        for p in self.checkpoint_dir.glob("model_*.pt"):
-            m = _CKPT.match(p.name)
-            if m is not None:
-                found.append(Checkpoint(int(m.group(1)), p))
-        return sorted(found)
+        return checkpoints_in(self.checkpoint_dir)
 
     def checkpoint(self, iteration: int | None = None) -> Checkpoint:
         """The latest checkpoint, or that of ``iteration``; FileNotFoundError naming the valid ones."""

@@ -72,17 +72,12 @@ def check_choice(cfg: DictConfig, key: str, valid: tuple, *, nullable: bool = Fa
 
 def check_encoder_fits_map(cfg: DictConfig, choice: str | None = None) -> None:
     """Build the encoder once with the run's map (CPU); its constructor checks the patch bounds."""
-    import hydra.utils
+    from deltaloco.models.common import instantiate_encoder
+    from deltaloco.obs_layout import MapSpec
 
     m = cfg.map
     try:
-        hydra.utils.instantiate(
-            cfg.encoder,
-            map_rows=m.rows,
-            map_cols=m.cols,
-            map_length_x=m.length_x,
-            map_length_y=m.length_y,
-        )
+        instantiate_encoder(cfg.encoder, MapSpec.from_config(m))
     except Exception as err:  # noqa: BLE001 - Hydra wraps the constructor's ValueError
         cause = err.__cause__ or err
         name = choice or str(cfg.encoder.get("_target_", "?")).rsplit(".", 1)[-1]

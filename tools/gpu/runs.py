@@ -23,17 +23,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from deltaloco.rundir import RECORD_FILES, Checkpoint, RunDir
+from deltaloco.rundir import RECORD_FILES, Checkpoint, RunDir, checkpoints_in
 
 
 def _session_checkpoints(src: RunDir) -> list[Checkpoint]:
     """Checkpoints under ``checkpoints/`` and (the layout session.sh used to write) beside the records."""
-    flat = []
-    for p in src.path.glob("model_*.pt"):
-        stem = p.stem.removeprefix("model_")
-        if stem.isdigit():
-            flat.append(Checkpoint(int(stem), p))
-    return sorted(set(src.checkpoints()) | set(flat))
+    return sorted(set(src.checkpoints()) | set(checkpoints_in(src.path)))
 
 
 def _copy_records(src: RunDir, dest: RunDir, *, require: bool) -> list[str]:
