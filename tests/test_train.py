@@ -81,7 +81,7 @@ def _no_simulator(*args, **kwargs):
         ("train.eval_interval=0", "train.eval_interval=0: must be an int >= 1"),
         ("train.runner.save_interval=-5", "train.runner.save_interval=-5: must be an int >= 1"),
         ("train.max_wall_s=-1", "train.max_wall_s=-1: must be a number >= 0 [s] or null"),
-        ("env.cuda_graph=yes", "env.cuda_graph='yes': valid values: off, physics, step"),
+        ("env.cuda_graph=yes", "env.cuda_graph='yes': valid values: auto, off, physics, step"),
         ("device=mps", "device='mps': deltaloco trains on cpu or cuda"),
     ],
 )

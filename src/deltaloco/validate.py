@@ -18,9 +18,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from deltaloco.config import UsageError
 
-CUDA_GRAPH_MODES = ("off", "physics", "step")
-"""``env.cuda_graph`` (deltaloco.envs.LocomotionEnv)."""
-
 _MISSING = object()
 
 
@@ -110,6 +107,7 @@ def check_train_config(cfg: DictConfig, *, choices: Mapping[str, str] | None = N
     Raises:
         UsageError: the first bad value (one line: key, value, what is allowed).
     """
+    from deltaloco.envs.locomotion_env import GRAPH_MODES
     from deltaloco.models.ame import ATTENTIONS
     from deltaloco.models.delta import SAMPLERS
     from deltaloco.models.terrain_model import COMPILE_MODES, COMPILE_SCOPES
@@ -123,7 +121,7 @@ def check_train_config(cfg: DictConfig, *, choices: Mapping[str, str] | None = N
     check_positive(cfg, "env.policy_dt", unit=" [s]")
     check_int(cfg, "env.substeps", minimum=1)
     check_positive(cfg, "env.episode_length_s", unit=" [s]")
-    check_choice(cfg, "env.cuda_graph", CUDA_GRAPH_MODES)
+    check_choice(cfg, "env.cuda_graph", GRAPH_MODES)
     check_int(cfg, "map.rows", minimum=2)
     check_int(cfg, "map.cols", minimum=2)
     check_positive(cfg, "map.length_x", unit=" [m]")
