@@ -6,6 +6,7 @@ A GPU-only tool run without CUDA answers the same way (exit status 2, no traceba
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -92,3 +93,18 @@ def test_a_checkpoint_that_does_not_load_is_one_line(module, truncated_run, tmp_
     assert lines[-1].startswith(f"python -m {module}: error: checkpoint ")
     assert "model_0.pt cannot be loaded (" in lines[-1] and "Traceback" not in err
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_fall_probe_answers_the_same_way(truncated_run, tmp_path, capsys):
+    spec = importlib.util.spec_from_file_location(
+        "fall_probe", Path(__file__).parents[1] / "tools" / "fall_probe.py"
+    )
+    probe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probe)
+    for target, expected in (
+        (tmp_path / "no-such-run", "no such run directory"),
+        (truncated_run, "cannot be loaded"),
+    ):
+        assert _status(probe.main, [str(target)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("tools/fall_probe.py: error: ") and expected in err and "Traceback" not in err

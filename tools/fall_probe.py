@@ -38,8 +38,8 @@ def _policy(args: argparse.Namespace):
         yield loaded.env, loaded.runner.alg.act
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tools/fall_probe.py", description=__doc__.split("\n")[0])
     p.add_argument("target", nargs="?", help="a run directory or checkpoint (omit with --random)")
     p.add_argument("--iteration", type=int, default=None)
     p.add_argument("--random", type=float, default=None, help="random actions of this std instead")
@@ -47,10 +47,17 @@ def main() -> int:
     p.add_argument("--steps", type=int, default=500)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     if (args.target is None) == (args.random is None):
         p.error("give either a run directory / checkpoint or --random <std>")
     torch.manual_seed(args.seed)
+    try:
+        return _probe(args)
+    except (FileNotFoundError, ValueError) as err:  # no such run, a checkpoint that does not load
+        p.exit(2, f"{p.prog}: error: {err}\n")
+
+
+def _probe(args: argparse.Namespace) -> int:
     counts: collections.Counter = collections.Counter()
     with _policy(args) as (env, act), torch.inference_mode():
         k = env.terminations.names.index("base_or_thigh_contact")
