@@ -1,4 +1,5 @@
 encoder:
+  label: DELTA
   _target_: deltaloco.models.delta.DeltaEncoder
   num_layers: 3
   embed_dim: 64
@@ -320,16 +321,17 @@ env:
   action_scale: 0.1
   action_clip: 100.0
   solver:
-    iterations: 20
+    iterations: 10
     ls_iterations: 10
     nconmax: null
-    njmax: null
+    njmax: 128
     warn_linesearch: false
     terrain_block: 6.0
-  cuda_graph: physics
+  cuda_graph: auto
   cuda_graph_warmup: 3
   nan_check_interval: 100
   debug: false
+  fused_kernels: true
   full_orientation: true
   commands:
     lin_vel_x:
@@ -518,7 +520,7 @@ robot:
 resume: null
 train:
   max_iterations: 100
-  runs_dir: /work/wt/safe/runs/cpu-default
+  runs_dir: /work/wt/safe/runs/head-default
   run_name: null
   if_exists: new
   eval_interval: 50
@@ -570,6 +572,7 @@ train:
         init_std: 3.0
         std_type: scalar
       encoder_cfg:
+        label: DELTA
         _target_: deltaloco.models.delta.DeltaEncoder
         num_layers: 3
         embed_dim: 64
@@ -611,6 +614,7 @@ train:
       activation: elu
       obs_normalization: true
       encoder_cfg:
+        label: DELTA
         _target_: deltaloco.models.delta.DeltaEncoder
         num_layers: 3
         embed_dim: 64

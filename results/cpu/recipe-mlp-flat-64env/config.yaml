@@ -1,4 +1,5 @@
 encoder:
+  label: MLP
   _target_: deltaloco.models.mlp_encoder.MlpEncoder
   embed_dim: 64
   hidden:
@@ -298,16 +299,17 @@ env:
   action_scale: 0.1
   action_clip: 100.0
   solver:
-    iterations: 20
+    iterations: 10
     ls_iterations: 10
     nconmax: null
-    njmax: null
+    njmax: 128
     warn_linesearch: false
     terrain_block: 6.0
-  cuda_graph: physics
+  cuda_graph: auto
   cuda_graph_warmup: 3
   nan_check_interval: 100
   debug: false
+  fused_kernels: true
   full_orientation: true
   commands:
     lin_vel_x:
@@ -496,13 +498,14 @@ robot:
 resume: null
 train:
   max_iterations: 200
-  runs_dir: /work/wt/safe/runs/cpu
-  run_name: cpu-recipe-mlp-flat-64env-s0
+  runs_dir: /work/wt/safe/runs/head
+  run_name: null
   if_exists: new
   eval_interval: 50
   evaluator: null
   max_wall_s: null
   print_every: 10
+  verbose: false
   compile: null
   matmul_precision: highest
   init_at_random_ep_len: false
@@ -546,6 +549,7 @@ train:
         init_std: 3.0
         std_type: scalar
       encoder_cfg:
+        label: MLP
         _target_: deltaloco.models.mlp_encoder.MlpEncoder
         embed_dim: 64
         hidden:
@@ -565,6 +569,7 @@ train:
       activation: elu
       obs_normalization: true
       encoder_cfg:
+        label: MLP
         _target_: deltaloco.models.mlp_encoder.MlpEncoder
         embed_dim: 64
         hidden:
