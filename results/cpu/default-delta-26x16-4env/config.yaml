@@ -28,6 +28,7 @@ encoder:
   scout_refinement: true
   adaptive_patch: true
   deformable: true
+  sampler: reference
 map:
   tag: 26x16
   rows: 26
@@ -520,7 +521,7 @@ robot:
 resume: null
 train:
   max_iterations: 100
-  runs_dir: /work/wt/safe/runs/head-default
+  runs_dir: /work/wt/safe/runs/head2-default
   run_name: null
   if_exists: new
   eval_interval: 50
@@ -530,6 +531,7 @@ train:
   print_every: 1
   verbose: false
   compile: null
+  compile_scope: encoder
   matmul_precision: highest
   init_at_random_ep_len: false
   runner:
@@ -560,6 +562,8 @@ train:
       schedule: adaptive
       desired_kl: 0.01
       max_learning_rate: null
+      batch_buffers: true
+      joint_encoder_pass: true
     actor:
       class_name: deltaloco.models.terrain_model:TerrainModel
       hidden_dims:
@@ -601,6 +605,7 @@ train:
         scout_refinement: true
         adaptive_patch: true
         deformable: true
+        sampler: reference
       map_rows: 26
       map_cols: 16
       map_length_x: 2.0
@@ -643,6 +648,7 @@ train:
         scout_refinement: true
         adaptive_patch: true
         deformable: true
+        sampler: reference
       map_rows: 26
       map_cols: 16
       map_length_x: 2.0

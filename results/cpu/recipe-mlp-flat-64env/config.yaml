@@ -498,7 +498,7 @@ robot:
 resume: null
 train:
   max_iterations: 200
-  runs_dir: /work/wt/safe/runs/head
+  runs_dir: /work/wt/safe/runs/head2
   run_name: null
   if_exists: new
   eval_interval: 50
@@ -507,6 +507,7 @@ train:
   print_every: 10
   verbose: false
   compile: null
+  compile_scope: encoder
   matmul_precision: highest
   init_at_random_ep_len: false
   runner:
@@ -537,6 +538,8 @@ train:
       schedule: adaptive
       desired_kl: 0.01
       max_learning_rate: null
+      batch_buffers: true
+      joint_encoder_pass: true
     actor:
       class_name: deltaloco.models.terrain_model:TerrainModel
       hidden_dims:
