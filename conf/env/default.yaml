@@ -89,6 +89,10 @@ terminations:
   implausible_state:
     _target_: deltaloco.envs.terminations.implausible_state
     params: {max_lin_vel: 10.0, max_ang_vel: 40.0, max_joint_vel: 150.0, max_joint_offset: 6.3}  # m/s, rad/s, rad/s, rad
+  # the base left its tile's field: the terrain of its stage around the tile (docs/terrain.md "Fields")
+  left_field:
+    _target_: deltaloco.envs.terminations.left_field
+    params: {margin: 0.0}                                   # [m]
 
 # Per-env randomisation at reset (uniform ranges).
 randomization:

@@ -6,6 +6,19 @@ max_envs: 4096             # parallel envs per batch (more episodes run in sever
 device: auto               # auto: cuda if available, else cpu
 print_every: 100           # progress line every this many policy steps
 run: [training, fine, courses, attention]   # suites run by default, in this order
+# Terrain (docs/evaluation.md "Layouts and fields"): heldout = eval seed e's own layouts, terrain seed
+# 1000000 + e (no training grid uses those seeds); training = the run's own training tiles, same fields.
+layouts: heldout
+layouts_per_seed: 2        # fields per (terrain, stage) and eval seed; the episodes are dealt over them
+field:                     # each field: a training-size tile between mirror images of itself
+  flank_fraction: 0.75     # mirrored strip on either side, of the tile's width (4 m tiles: 10 m fields)
+  margin: 0.0              # [m] a base this far outside its field ends the episode as a failure
+  spawn: {x: 0.2, y_fraction: 0.5, yaw: 0.0}   # spawn offsets on the pad: +-0.2 m, +-1 m, facing +x
+# --quick: a quick check, written to <run>/evals/quick/ (the tables never read it)
+quick:
+  seeds: [0]
+  episodes: 8
+  layouts_per_seed: 1
 
 suites:
   training:                # stage-10 SR on each training terrain (Table I)

@@ -8,4 +8,4 @@ name: fine
 grid:
   columns:
     stepping_stones: 0
-    fine_stepping_stones: 1
+    fine_stepping_stones: 3

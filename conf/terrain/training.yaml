@@ -9,22 +9,29 @@ resolution: 0.02     # [m] grid spacing; the fine stones (radius 0.04 m) span 4 
 pit_depth: 1.0
 
 grid:
-  stages: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]   # one row of tiles per stage
-  tile_length: 6.0   # [m] along x: 1 m pad + 4 s x 1 m/s + margin
+  stages: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]   # one column of tiles per stage (along x)
+  # stage_columns: a robot that walks off its tile sideways meets another tile of its stage; the rectangle
+  # of its stage is its field (leaving it: the left_field failure). stage_rows: runs made before it.
+  arrangement: stage_columns
+  tile_length: 6.0   # [m] along x: 1 m pad + 4 s x 1.2 m/s + run-out
   tile_width: 4.0    # [m] along y
   pad_length: 1.0    # [m] flat spawn pad at the start of each tile
   end_pad_length: 0.5  # [m] flat run-out at the end of each tile: the ground right behind the next tile's pad
   border: 1.5        # [m] flat ground around the grid
-  columns:           # tiles per stage row for each type (0 leaves it out); order = type index order
-    hills: 1
-    slope: 1
-    stairs: 1
-    steps: 1
-    rough: 1
-    gaps: 1
-    stepping_stones: 1
+  spawn:             # uniform spawn offsets from the pad's centre (docs/terrain.md "Spawn")
+    x: 0.2           # [m] along the tile, +-
+    y_fraction: 0.75 # across the tile, +- this fraction of its half-width (1.5 m of a 4 m tile)
+    yaw: 0.5         # [rad] +- from facing +x
+  columns:           # independently seeded tiles per (type, stage) (0 leaves the type out); type order
+    hills: 3         # why 3: build time and memory in docs/terrain.md "Tiles per type and stage"
+    slope: 3
+    stairs: 3
+    steps: 3
+    rough: 3
+    gaps: 3
+    stepping_stones: 3
     fine_stepping_stones: 0
-    grid_stones: 1
+    grid_stones: 3
 
 generators:
   hills:
@@ -38,6 +45,8 @@ generators:
     flights: [1, -1]               # up, then down
     flight_length: 2.0             # [m] horizontal length of each ramp
     landing_length: 0.5            # [m] flat top
+    start_jitter: 0.3              # [m] the first ramp starts up to this much later (seeded per tile)
+    grade_jitter: 0.05             # the tile's grade x U(0.95, 1.05)
   stairs:
     _target_: deltaloco.terrain.continuous.stairs
     step_height: [0.02, 0.17]      # [m] riser
@@ -45,6 +54,8 @@ generators:
     flights: [1, -1]               # up, then down
     flight_length: 2.0             # [m] per flight
     landing_length: 0.6            # [m]
+    start_jitter: 0.3              # [m] the first flight starts up to this much later: its risers move
+    height_jitter: 0.05            # the tile's riser height x U(0.95, 1.05)
   steps:
     _target_: deltaloco.terrain.continuous.steps
     block_size: [0.6, 0.4]         # [m] side of each random-height block

@@ -1,10 +1,14 @@
 """``python -m deltaloco.evaluate <run dir | checkpoint>``: the paper's evaluations of one checkpoint.
 
 Writes ``<run>/evals/<UTC stamp>-<checkpoint iteration>.csv`` (schema: docs/tables.md) and a ``.json``
-beside it (seeds, counts, commit, card, notes); an existing file is never overwritten. ``figures`` draws
-the attention figure and the terrain gallery. See docs/evaluation.md.
+beside it (seeds, counts, layouts, commit, card, notes), part by part: each finished (suite, eval seed)
+goes into ``<stem>.csv.partial`` at once, the same command resumes an interrupted evaluation, and a
+finished file is never overwritten (:mod:`deltaloco.evaluation.output`). ``--quick`` is a one-seed check
+into ``<run>/evals/quick/``. ``figures`` draws the attention figure and the terrain gallery. See
+docs/evaluation.md.
 
     python -m deltaloco.evaluate runs/delta-26x16-standard-s0
+    python -m deltaloco.evaluate runs/x --quick --device cpu
     python -m deltaloco.evaluate runs/x/checkpoints/model_29999.pt --suites training --episodes 4 --seeds 0 1
     python -m deltaloco.evaluate figures runs/delta-41x25-fine-s0 --out results/figures
 """
@@ -12,10 +16,6 @@ the attention figure and the terrain gallery. See docs/evaluation.md.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
-import json
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -24,11 +24,18 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.analysis.runs import EVALS_OPTIONAL, EVALS_REQUIRED
 from deltaloco.config import conf_dir, resolve_device
+from deltaloco.evaluation.output import EVAL_COLUMNS, EvalOutput, new_output_path, write_rows
 
-# The evals CSV schema belongs to the tables (deltaloco.analysis.runs); written in this order.
-EVAL_COLUMNS = EVALS_REQUIRED + EVALS_OPTIONAL
+__all__ = [
+    "EVAL_COLUMNS",
+    "evaluate",
+    "load_eval_config",
+    "load_run_config",
+    "main",
+    "new_output_path",
+    "write_rows",
+]
 
 
 def load_eval_config(overrides: Sequence[str] = ()) -> DictConfig:
@@ -41,34 +48,6 @@ def load_run_config(run_dir: Path, overrides: Sequence[str] = ()) -> DictConfig:
     """The run's ``config.yaml`` with ``key=value`` evaluation overrides merged into a new config."""
     cfg = OmegaConf.load(Path(run_dir) / "config.yaml")
     return OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))  # type: ignore[return-value]
-
-
-def new_output_path(out_dir: Path, iteration: int, suffix: str = ".csv") -> Path:
-    """``out_dir/<UTC stamp>-<iteration><suffix>``; if taken, ``..._1``, ``_2``... (they sort after it)."""
-    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    path, k = out_dir / f"{stamp}-{iteration}{suffix}", 1
-    while path.exists():
-        path, k = out_dir / f"{stamp}-{iteration}_{k}{suffix}", k + 1
-    return path
-
-
-def _cell(v: Any) -> str:
-    if isinstance(v, float):
-        return "" if math.isnan(v) else repr(v)
-    return str(v)
-
-
-def write_rows(path: Path, rows: Sequence[dict]) -> Path:
-    """Write evals rows (docs/tables.md columns) to a *new* file; FileExistsError if it exists."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(EVAL_COLUMNS)
-    for r in rows:
-        w.writerow([_cell(r[c]) for c in EVAL_COLUMNS])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "x") as f:  # exclusive: an earlier evaluation is never overwritten
-        f.write(buf.getvalue())
-    return path
 
 
 def _suites(ecfg: DictConfig, names: Sequence[str]) -> list[Any]:
@@ -93,11 +72,15 @@ def evaluate(
     iteration: int | None = None,
     run_overrides: Sequence[str] = (),
     eval_overrides: Sequence[str] = (),
+    quick: bool = False,
+    resume: bool = True,
 ) -> Path:
-    """Evaluate a checkpoint and write the evals CSV (+ JSON); returns the CSV path.
+    """Evaluate a checkpoint and write the evals CSV (+ JSON) part by part; returns the CSV path.
 
-    ``None`` arguments take their value from ``conf/evaluate/default.yaml``. Raises FileNotFoundError
-    for a missing run directory / checkpoint and ValueError for bad options.
+    ``None`` arguments take their value from ``conf/evaluate/default.yaml`` (``quick``: from its
+    ``quick`` block, into ``<run>/evals/quick/``). With ``resume`` an unfinished evaluation with the same
+    settings in the output folder is continued (only its missing (suite, seed) parts run). Raises
+    FileNotFoundError for a missing run directory / checkpoint and ValueError for bad options.
     """
     from deltaloco.evaluation.protocol import resolve_checkpoint
     from deltaloco.evaluation.suites import EvalContext, run_suites
@@ -109,45 +92,90 @@ def evaluate(
     names = list(suites) if suites is not None else [str(s) for s in ecfg.run]
     suite_objs = _suites(ecfg, names)
     dev = resolve_device(str(device or ecfg.device))
+    base = ecfg.quick if quick else ecfg
+    field = OmegaConf.to_container(ecfg.field, resolve=True)
     ctx = EvalContext(
         cfg=cfg,
         checkpoint=ref,
         device=dev,
-        seeds=list(seeds) if seeds is not None else list(ecfg.seeds),
-        episodes=int(episodes if episodes is not None else ecfg.episodes),
+        seeds=list(seeds) if seeds is not None else list(base.seeds),
+        episodes=int(episodes if episodes is not None else base.episodes),
         max_envs=int(max_envs if max_envs is not None else ecfg.max_envs),
         print_every=int(ecfg.print_every),
+        layouts=str(ecfg.layouts),
+        layouts_per_seed=int(base.layouts_per_seed),
+        flank_fraction=float(field["flank_fraction"]),
+        margin=float(field["margin"]),
+        spawn=field.get("spawn"),
     )
-    out_dir = Path(out) if out is not None else ref.run_dir / "evals"
-    print(
-        f"[evaluate] {ref.path} (iteration {ref.iteration}) on {dev}: suites {names}, seeds {ctx.seeds}, "
-        f"{ctx.episodes} episodes per item and seed",
-        flush=True,
-    )
-    start = time.time()
-    rows = run_suites(ctx, suite_objs)
-    path = write_rows(new_output_path(out_dir, ref.iteration), rows)
-    meta = {
+    out_dir = Path(out) if out is not None else ref.run_dir / "evals" / ("quick" if quick else "")
+    settings = {
         "checkpoint": str(ref.path),
         "checkpoint_iteration": ref.iteration,
-        "run_dir": str(ref.run_dir),
         "suites": names,
         "seeds": ctx.seeds,
         "episodes_per_seed": ctx.episodes,
-        "device": dev,
-        "device_name": device_name(dev),
-        "commit": git_commit(),
-        "date": utc_now(),
-        "wall_s": round(time.time() - start, 3),
+        "layouts": ctx.layouts,
+        "layouts_per_seed": ctx.layouts_per_seed,
+        "field": field,
+        "max_envs": ctx.max_envs,
         "run_overrides": list(run_overrides),
         "eval_overrides": list(eval_overrides),
         "suite_config": {n: OmegaConf.to_container(ecfg.suites[n], resolve=True) for n in names},
-        "notes": ctx.notes,
     }
-    with open(path.with_suffix(".json"), "x") as f:
-        json.dump(meta, f, indent=2)
-    print(f"[evaluate] wrote {path} ({len(rows)} rows) in {meta['wall_s']:.1f} s", flush=True)
+    segment = {"commit": git_commit(), "date": utc_now(), "device": dev, "device_name": device_name(dev)}
+    output = EvalOutput.resume(out_dir, settings, segment) if resume else None
+    if output is not None:
+        print(
+            f"[evaluate] resuming {output.partial_csv}: {len(output.done)} (suite, seed) parts done, "
+            f"{_parts(ctx, names) - len(output.done)} to run",
+            flush=True,
+        )
+        ctx.notes += output.state.get("notes", [])
+    else:
+        output = EvalOutput.start(out_dir, ref.iteration, settings, segment)
+    print(
+        f"[evaluate] {ref.path} (iteration {ref.iteration}) on {dev}: suites {names}, seeds {ctx.seeds}, "
+        f"{ctx.episodes} episodes per item and seed on {ctx.layouts} layouts ({ctx.layouts_per_seed} per "
+        f"type and seed){' (quick)' if quick else ''}; writing {output.partial_csv}",
+        flush=True,
+    )
+    start = time.time()
+    try:
+        run_suites(ctx, suite_objs, done=output.done, emit=output.add)
+    except BaseException as e:
+        if not output.done and not isinstance(e, KeyboardInterrupt):
+            output.discard()  # failed before any part finished: nothing to keep
+            raise
+        output.state["notes"] = ctx.notes
+        output.interrupted()
+        print(
+            f"[evaluate] stopped: {len(output.done)} finished (suite, seed) parts kept in "
+            f"{output.partial_csv}; the same command resumes it",
+            file=sys.stderr,
+            flush=True,
+        )
+        raise
+    meta = {
+        **settings,
+        "run_dir": str(ref.run_dir),
+        "quick": bool(quick),
+        "device": dev,
+        "device_name": device_name(dev),
+        "commit": segment["commit"],
+        "date": utc_now(),
+        "wall_s": round(time.time() - start, 3),
+        "notes": list(dict.fromkeys(ctx.notes)),
+    }
+    rows = output.rows_written()
+    path = output.finish(meta)
+    print(f"[evaluate] wrote {path} ({rows} rows) in {meta['wall_s']:.1f} s", flush=True)
     return path
+
+
+def _parts(ctx: Any, names: Sequence[str]) -> int:
+    """(suite, seed) parts of an evaluation."""
+    return len(names) * len(ctx.seeds)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -180,7 +208,20 @@ def _eval_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=None, help="episodes per item and seed (paper: 200)")
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="evaluation seeds (paper: 0 1 2 3 4)")
     p.add_argument("--max-envs", type=int, default=None, help="parallel envs per batch")
-    p.add_argument("--out", default=None, help="output folder (default: <run>/evals)")
+    p.add_argument(
+        "--out", default=None, help="output folder (default: <run>/evals, --quick: <run>/evals/quick)"
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a quick check: conf/evaluate quick block (1 seed x 8 episodes, 1 layout), into <run>/evals/quick",
+    )
+    p.add_argument(
+        "--no-resume",
+        dest="resume",
+        action="store_false",
+        help="start a new evaluation even if an unfinished one with the same settings is in the output folder",
+    )
     _common(p)
     return p
 
@@ -227,11 +268,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             iteration=a.iteration,
             run_overrides=a.run_overrides,
             eval_overrides=a.eval_overrides,
+            quick=a.quick,
+            resume=a.resume,
         )
         return 0
     except (FileNotFoundError, ValueError) as e:
         print(f"python -m deltaloco.evaluate: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 130
 
 
 if __name__ == "__main__":

@@ -64,7 +64,9 @@ def metrics_frame(
 
 
 def eval_rows(suite: str, item: str, srs: Sequence[float], episodes: int = 200, **cols) -> list[dict]:
-    """One evals row per eval seed with the given success rates (+ constant extra columns)."""
+    """One evals row per eval seed with the given success rates (+ constant extra columns), on held-out
+    layouts unless ``layouts`` says otherwise."""
+    cols = {"layouts": "heldout", **cols}
     return [
         {"suite": suite, "item": item, "eval_seed": s, "episodes": episodes, "success_rate": v, **cols}
         for s, v in enumerate(srs)

@@ -43,9 +43,12 @@ def test_random_actions_time_out_and_reset(env):
             # nobody failed in 0.2 s of small random actions: every episode times out together
             assert done.all() and torch.equal(extras["time_outs"], done)
             saw_timeout = True
-            # reset restores the spawn state of each env's tile
+            # reset restores the spawn state of each env's tile (a point drawn within its spawn range)
             t = env.tile_index
-            assert torch.allclose(env.base_pos_w[:, :2], env.tile_spawn_xy[t], atol=1e-4)
+            assert torch.allclose(env.base_pos_w[:, :2], env.start_pos_w[:, :2], atol=1e-4)
+            assert (
+                (env.start_pos_w[:, :2] - env.tile_spawn_xy[t]).abs() <= env.tile_spawn_range[t, :2]
+            ).all()
             assert torch.allclose(env.joint_pos, env.q_nom.expand(2, 12), atol=1e-5)
             assert torch.equal(env.episode_length_buf, torch.zeros(2, dtype=torch.long))
             assert torch.equal(env.actions, torch.zeros(2, 12))

@@ -1,5 +1,6 @@
 """``python -m deltaloco.evaluate`` on a real tiny CPU run (untrained policy; slow: physics + PPO)."""
 
+import json
 import subprocess
 import sys
 
@@ -9,6 +10,7 @@ import pytest
 from deltaloco.analysis.runs import load_evals, load_runs
 from deltaloco.analysis.tables import build_sim
 from deltaloco.evaluate import EVAL_COLUMNS, main
+from deltaloco.terrain.catalog import HELDOUT_SEED_OFFSET
 
 TINY = [
     "terrain.grid.stages=[1,10]",
@@ -54,6 +56,10 @@ def test_evaluate_writes_an_evals_csv_the_tables_read(run_dir, capsys):
     assert set(df["suite"]) == {"training", "fine", "courses", "attention"}
     assert set(df["eval_seed"]) == {0, 1} and (df["episodes"] == 2).all()
     assert df["success_rate"].between(0, 1).all() and (df["checkpoint_iteration"] == 0).all()
+    # held-out layouts: eval seed e's own terrain seed (courses too), recorded per row
+    assert (df["layouts"] == "heldout").all()
+    assert (df["layout_seed"] == HELDOUT_SEED_OFFSET + df["eval_seed"]).all()
+    assert not list((run_dir / "evals").glob("*.partial"))
     training = df[df.suite == "training"]
     assert sorted(training["item"]) == sorted(
         ["hills", "slope", "stairs", "steps", "rough", "gaps", "stepping_stones", "grid_stones"] * 2
@@ -75,7 +81,7 @@ def test_evaluate_writes_an_evals_csv_the_tables_read(run_dir, capsys):
 
 @pytest.mark.slow
 def test_rerun_never_overwrites(run_dir):
-    before = {p: p.read_bytes() for p in (run_dir / "evals").glob("*")}
+    before = {p: p.read_bytes() for p in (run_dir / "evals").glob("*") if p.is_file()}
     for _ in range(2):
         args = [str(run_dir), "--suites", "training", "--episodes", "1", "--seeds", "3"]
         assert main(args + ["--set", "env.episode_length_s=0.03"]) == 0
@@ -83,6 +89,73 @@ def test_rerun_never_overwrites(run_dir):
     assert len(after) == len([p for p in before if p.suffix == ".csv"]) + 2
     assert all(p.read_bytes() == b for p, b in before.items())
     assert set(pd.read_csv(after[-1])["eval_seed"]) == {3}
+
+
+@pytest.mark.slow
+def test_interrupted_evaluation_resumes_where_it_stopped(run_dir, tmp_path, monkeypatch, capsys):
+    from deltaloco.evaluation.output import EvalOutput
+
+    out = tmp_path / "evals"
+    args = [str(run_dir), "--suites", "training", "courses", "--episodes", "1", "--seeds", "0", "1"]
+    args += ["--out", str(out), "--set", "env.episode_length_s=0.05", "terrain.courses.time_factor=0.01"]
+    add = EvalOutput.add
+    calls = []
+
+    def add_then_stop(self, rows):  # Ctrl-C right after the 3rd of 4 (suite, seed) parts was written
+        add(self, rows)
+        calls.append(rows[0]["suite"])
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(EvalOutput, "add", add_then_stop)
+    assert main(args) == 130
+    assert "the same command resumes it" in capsys.readouterr().err
+    assert not list(out.glob("*.csv"))  # nothing finished, so nothing the tables would read
+    (partial,) = out.glob("*.csv.partial")
+    first = pd.read_csv(partial)
+    assert sorted(set(zip(first.suite, first.eval_seed))) == [
+        ("courses", 0),
+        ("training", 0),
+        ("training", 1),
+    ]
+    monkeypatch.setattr(EvalOutput, "add", add)
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "resuming" in text and "3 (suite, seed) parts done, 1 to run" in text
+    assert "training seed 0" not in text and "courses seed 1" in text  # only the missing part ran
+    (csv,) = out.glob("*.csv")
+    assert csv.name == partial.name.removesuffix(".partial") and not list(out.glob("*.partial"))
+    df = pd.read_csv(csv)
+    assert len(df) == len(first) + 4  # + course_1..4 of eval seed 1
+    pd.testing.assert_frame_equal(df.iloc[: len(first)], first)
+    meta = json.loads(csv.with_suffix(".json").read_text())
+    assert len(meta["segments"]) == 2 and meta["segments"][1]["first_part"] == 3
+    # the finished evaluation is never resumed nor overwritten: the same command starts a new one
+    before = csv.read_bytes()
+    assert main(args) == 0
+    assert len(list(out.glob("*.csv"))) == 2 and csv.read_bytes() == before
+
+
+@pytest.mark.slow
+def test_quick_mode_writes_beside_the_evaluations_the_tables_read(run_dir):
+    args = [str(run_dir), "--quick", "--suites", "training", "--episodes", "1"]
+    assert main(args + ["--set", "env.episode_length_s=0.03"]) == 0
+    (csv,) = (run_dir / "evals" / "quick").glob("*.csv")
+    df = pd.read_csv(csv)
+    assert set(df["eval_seed"]) == {0} and (df["episodes"] == 1).all()
+    assert json.loads(csv.with_suffix(".json").read_text())["quick"] is True
+    assert csv.name not in {p.name for p in (run_dir / "evals").glob("*.csv")}
+
+
+@pytest.mark.slow
+def test_training_layouts_give_the_same_fields_geometry(run_dir):
+    # --eval-set layouts=training: the run's own tiles in the same fields, recorded as such
+    args = [str(run_dir), "--suites", "training", "--episodes", "1", "--seeds", "0", "--out"]
+    args += [str(run_dir / "own"), "--eval-set", "layouts=training", "--set", "env.episode_length_s=0.03"]
+    assert main(args) == 0
+    (csv,) = (run_dir / "own").glob("*.csv")
+    df = pd.read_csv(csv)
+    assert (df["layouts"] == "training").all() and (df["layout_seed"] == 0).all()
 
 
 @pytest.mark.slow

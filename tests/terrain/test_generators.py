@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
 from deltaloco.terrain import MAX_STAGE, at_stage, tile_rng
 
@@ -65,7 +66,9 @@ def test_stairs_stage10(generators, spec, terrain_cfg):
     assert np.all(tile.heights == row[None, :])
     d = np.diff(row)
     risers = np.flatnonzero(np.abs(d) > 1e-6)
-    np.testing.assert_allclose(np.abs(d[risers]), h_step, atol=1e-5)
+    j = terrain_cfg.generators.stairs.height_jitter  # one riser height per tile, within +-j of the stage's
+    np.testing.assert_allclose(np.abs(d[risers]), np.abs(d[risers[0]]), atol=1e-5)
+    assert abs(abs(d[risers[0]]) / h_step - 1.0) <= j + 1e-6
     ups, downs = risers[d[risers] > 0], risers[d[risers] < 0]
     assert len(ups) == len(downs) == int(np.floor(terrain_cfg.generators.stairs.flight_length / depth))
     treads = np.concatenate([np.diff(ups), np.diff(downs)]) * spec.resolution
@@ -78,9 +81,29 @@ def test_slope_stage10(generators, spec, terrain_cfg):
     angle = param(terrain_cfg, "slope", "angle")
     g = np.diff(tile.heights[0].astype(np.float64)) / spec.resolution
     ramp = np.abs(g) > 1e-3
-    np.testing.assert_allclose(np.abs(g[ramp]), np.tan(angle), rtol=1e-3)
-    assert np.arctan(np.abs(g).max()) == pytest.approx(angle, rel=1e-3)
+    j = terrain_cfg.generators.slope.grade_jitter  # one grade per tile, within +-j of the stage's
+    np.testing.assert_allclose(np.abs(g[ramp]), np.abs(g[ramp][0]), rtol=1e-3)
+    assert abs(np.abs(g[ramp][0]) / np.tan(angle) - 1.0) <= j + 1e-3
     assert (g[ramp] > 0).any() and (g[ramp] < 0).any()
+
+
+@pytest.mark.parametrize("name", ["stairs", "slope"])
+def test_stairs_and_slope_vary_with_the_seed_unless_their_jitters_are_zero(
+    generators, spec, terrain_cfg, name
+):
+    from deltaloco.terrain import load_generators
+
+    tiles = [generators[name](MAX_STAGE, np.random.default_rng(s), spec=spec).heights for s in range(4)]
+    assert len({t.tobytes() for t in tiles}) == 4
+    cfg = OmegaConf.to_container(terrain_cfg.generators, resolve=True)
+    for key in ("start_jitter", "height_jitter", "grade_jitter"):
+        cfg[name].pop(key, None)  # a config made before the jitters
+    old = load_generators(cfg)[name]
+    tiles = [old(MAX_STAGE, np.random.default_rng(s), spec=spec).heights for s in range(4)]
+    assert len({t.tobytes() for t in tiles}) == 1
+    cfg[name]["start_jitter"] = cfg[name]["landing_length"] + 0.1
+    with pytest.raises(ValueError, match="start_jitter"):
+        load_generators(cfg)[name](MAX_STAGE, np.random.default_rng(0), spec=spec)
 
 
 @pytest.mark.parametrize("name", ["hills", "rough"])

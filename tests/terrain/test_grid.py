@@ -15,21 +15,83 @@ def grid(small_grid_cfg):
 
 def test_layout_and_metadata(grid, small_grid_cfg):
     names = [n for n, c in small_grid_cfg.grid.columns.items() if c > 0]
+    per_type = {int(small_grid_cfg.grid.columns[n]) for n in names}
+    (c,) = per_type
+    assert c >= 3  # several independently seeded tiles per (type, stage)
     assert grid.type_names == tuple(names)
-    T = len(names) * 2
+    T = len(names) * c * 2
     assert len(grid.tiles) == T
-    for key in ("origin_xy", "size_xy", "spawn_xy"):
+    for key in ("origin_xy", "size_xy", "spawn_xy", "field_lo", "field_hi"):
         assert getattr(grid.tiles, key).shape == (T, 2)
     for key in ("type_index", "stage", "spawn_yaw", "spawn_z"):
         assert getattr(grid.tiles, key).shape == (T,)
+    assert grid.tiles.spawn_range.shape == (T, 3)
     assert set(grid.tiles.stage.tolist()) == {1, 10}
+    assert sorted(set(grid.tiles.column.tolist())) == list(range(c))
     ny, nx = grid.heights.shape
     b = int(round(small_grid_cfg.grid.border / grid.resolution))
-    assert (ny, nx) == (2 * 50 + 2 * b, len(names) * 250 + 2 * b)
+    # stage_columns: one column of 5 m tiles per stage along x, the types' c tiles of 1 m along y
+    assert (ny, nx) == (len(names) * c * 50 + 2 * b, 2 * 250 + 2 * b)
     assert grid.heights.dtype == np.float32 and grid.steppable.dtype == bool
     assert grid.origin == pytest.approx((-small_grid_cfg.grid.border,) * 2)
     np.testing.assert_array_equal(grid.tiles.spawn_yaw, 0.0)
     np.testing.assert_array_equal(grid.tiles.spawn_z, 0.0)  # every tile spawns on its flat pad at level 0
+
+
+def test_the_field_of_a_tile_is_its_stage_column(grid, small_grid_cfg):
+    g = small_grid_cfg.grid
+    t = grid.tiles
+    for k in range(len(t)):
+        lo, hi = t.field_lo[k], t.field_hi[k]
+        # x: the tile plus the flat run-out behind its pad; y: every row of the grid, all at its stage
+        assert lo[0] == pytest.approx(t.origin_xy[k, 0] - g.end_pad_length)
+        assert hi[0] == pytest.approx(t.origin_xy[k, 0] + g.tile_length)
+        assert (lo[1], hi[1]) == pytest.approx((0.0, len(t) // 2 * g.tile_width))
+        same_x = t.origin_xy[:, 0] == t.origin_xy[k, 0]
+        assert set(t.stage[same_x].tolist()) == {t.stage[k]}
+    # each type's tiles of one stage sit side by side along y
+    for name in grid.type_names:
+        ys = sorted(t.origin_xy[(t.type_index == grid.type_names.index(name)) & (t.stage == 10), 1])
+        assert np.allclose(np.diff(ys), g.tile_width)
+
+
+def test_old_stage_rows_arrangement_is_unchanged_for_old_configs(small_grid_cfg):
+    # a run made before the options: no arrangement, no spawn range, one tile per (type, stage)
+    cfg = OmegaConf.to_container(small_grid_cfg, resolve=True)
+    del cfg["grid"]["arrangement"], cfg["grid"]["spawn"]
+    cfg["grid"]["columns"] = {k: min(1, v) for k, v in cfg["grid"]["columns"].items()}
+    grid = build_training_grid(cfg, seed=0)
+    names = [n for n, c in cfg["grid"]["columns"].items() if c > 0]
+    b = int(round(cfg["grid"]["border"] / grid.resolution))
+    assert grid.heights.shape == (2 * 50 + 2 * b, len(names) * 250 + 2 * b)
+    np.testing.assert_array_equal(grid.tiles.spawn_range, 0.0)
+    np.testing.assert_array_equal(grid.tiles.origin_xy[:, 0] / 5.0, np.tile(np.arange(len(names)), 2))
+    with pytest.raises(ValueError, match="stage_columns, stage_rows"):
+        build_training_grid({**cfg, "grid": {**cfg["grid"], "arrangement": "spiral"}}, seed=0)
+
+
+def test_spawn_range_stays_on_the_pad_and_bad_values_are_named(grid, small_grid_cfg):
+    g = small_grid_cfg.grid
+    dx, dy, dyaw = grid.tiles.spawn_range[0]
+    assert (dx, dy, dyaw) == pytest.approx((g.spawn.x, g.spawn.y_fraction * g.tile_width / 2, g.spawn.yaw))
+    assert np.all(grid.tiles.spawn_xy[:, 0] - dx - grid.tiles.origin_xy[:, 0] >= 0.0)
+    assert np.all(grid.tiles.spawn_xy[:, 0] + dx - grid.tiles.origin_xy[:, 0] <= g.pad_length)
+    cfg = OmegaConf.to_container(small_grid_cfg, resolve=True)
+    for key, value, match in (
+        ("x", 0.6, "pad_length / 2"),
+        ("y_fraction", 1.5, r"\[0, 1\]"),
+        ("z", 1.0, "unknown"),
+    ):
+        bad = {**cfg, "grid": {**cfg["grid"], "spawn": {**cfg["grid"]["spawn"], key: value}}}
+        with pytest.raises(ValueError, match=match):
+            build_training_grid(bad, seed=0)
+
+
+def test_held_out_seeds_are_refused_by_the_training_grid(small_grid_cfg):
+    from deltaloco.terrain.catalog import HELDOUT_SEED_OFFSET
+
+    with pytest.raises(ValueError, match="held-out"):
+        build_training_grid(small_grid_cfg, seed=HELDOUT_SEED_OFFSET)
 
 
 def test_tiles_sit_where_their_metadata_says(grid, small_grid_cfg):
@@ -42,10 +104,10 @@ def test_tiles_sit_where_their_metadata_says(grid, small_grid_cfg):
         pit_depth=cfg.pit_depth,
     )
     gens = load_generators(cfg.generators)
-    for name in ("stairs", "gaps"):
-        t = grid.tile_index(name, 10)
+    for name, column in (("stairs", 0), ("gaps", 2)):
+        t = grid.tile_index(name, 10, column)
         assert grid.type_names[grid.tiles.type_index[t]] == name and grid.tiles.stage[t] == 10
-        tile = gens[name](10, tile_rng(0, name, 10, 0), spec=spec)
+        tile = gens[name](10, tile_rng(0, name, 10, column), spec=spec)
         j0, i0 = np.rint((grid.tiles.origin_xy[t] - np.array(grid.origin)) / grid.resolution).astype(int)
         ny, nx = tile.heights.shape
         # the tile as generated, except its flat run-out (the last end_pad_length metres, at its end level)
@@ -90,6 +152,16 @@ def test_lookup_table_matches_tile_index(grid):
     assert (grid.tile_lookup >= 0).sum() == len(grid.tiles)
     torch_tiles = grid.tiles.as_torch()
     assert torch_tiles["origin_xy"].shape == (len(grid.tiles), 2)
+
+
+def test_several_tiles_per_type_and_stage_differ(grid):
+    for name in grid.type_names:
+        tiles = [grid.tile_index(name, 10, c) for c in range(grid.tile_lookup.shape[2])]
+        blocks = set()
+        for t in tiles:
+            j0, i0 = np.rint((grid.tiles.origin_xy[t] - np.array(grid.origin)) / grid.resolution).astype(int)
+            blocks.add(grid.heights[i0 : i0 + 50, j0 : j0 + 250].tobytes())
+        assert len(blocks) == len(tiles), name  # stairs and slope too (their start_jitter)
 
 
 def test_border_is_flat_steppable_ground(grid, small_grid_cfg):

@@ -53,7 +53,8 @@ def test_bilinear_between_points(grid, query):
 
 
 def test_nearest_cell_steppability(grid, query):
-    i, j = np.array([60, 70, 80]), np.array([400, 1000, 1700])
+    ny, nx = grid.shape
+    i, j = np.array([ny // 4, ny // 2, 3 * ny // 4]), np.array([nx // 4, nx // 2, 3 * nx // 4])
     off = np.array([0.3, -0.4])  # within half a cell of (i, j)
     xy = torch.as_tensor(grid_xy(grid, i + off[1], j + off[0]))
     assert torch.equal(query.steppable_at(xy), torch.as_tensor(grid.steppable[i, j]))

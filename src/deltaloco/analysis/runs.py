@@ -34,6 +34,8 @@ EVAL_SR_PREFIX = "eval_sr/"
 # Columns of evals/*.csv. Fractions in [0, 1] except ft_attention_ratio (multiple of uniform).
 EVALS_REQUIRED = ("suite", "item", "eval_seed", "episodes", "success_rate")
 EVALS_OPTIONAL = (
+    "layouts",  # heldout | training (the run's own tiles); empty in CSVs written before it: training
+    "layout_seed",  # terrain seed of the row's layouts
     "checkpoint_iteration",
     "mean_progress",
     "gt_steppable_ratio_mean",

@@ -24,6 +24,7 @@ from deltaloco.analysis.paper import PaperValue
 from deltaloco.analysis.render import Cell, Column, Table
 from deltaloco.analysis.runs import EVAL_SR_PREFIX, Run, RunSet, describe_differences
 from deltaloco.obs_layout import MapSpec
+from deltaloco.terrain.catalog import HELDOUT_SEED_OFFSET
 
 # (value or None, note or None) for one run.
 PerRun = Callable[[Run], tuple[float | None, str | None]]
@@ -45,7 +46,7 @@ def eval_value(run: Run, suites: Sequence[str], item: str, column: str = "succes
     for suite in suites:
         rows = _suite_rows(run, suite, item)
         if not rows.empty and rows[column].notna().any():
-            return agg.episode_weighted(rows, column), None
+            return agg.episode_weighted(rows, column), layouts_note(rows) if suite != "courses" else None
     col = EVAL_SR_PREFIX + item
     if column == "success_rate" and col in run.metrics.columns:
         ev = run.metrics.loc[run.metrics["evaluated"].astype(bool), ["iteration", col]].dropna()
@@ -53,9 +54,30 @@ def eval_value(run: Run, suites: Sequence[str], item: str, column: str = "succes
             last = ev.iloc[-1]
             return float(last[col]), (
                 "from the last in-training evaluation in metrics.csv (not a deltaloco.evaluate "
-                f"run), e.g. {run.name} after {int(agg.trained(last['iteration']))} iterations"
+                f"run, on the run's own training tiles), e.g. {run.name} after "
+                f"{int(agg.trained(last['iteration']))} iterations"
             )
     return None, None
+
+
+LAYOUTS_RULE = (
+    f"on held-out terrain layouts (layout seed {HELDOUT_SEED_OFFSET} + eval seed, never trained on) unless a "
+    "footnote says otherwise"
+)
+
+
+def layouts_note(rows) -> str | None:  # noqa: ANN001 - a frame of evals rows
+    """None for evals ``rows`` measured on held-out layouts (the tables' rule, said in each table's note),
+    else which layouts they were measured on (docs/evaluation.md "Layouts and fields")."""
+    kinds = rows["layouts"].astype(object).where(rows["layouts"].notna(), "old")
+    if set(kinds) == {"heldout"}:
+        return None
+    if set(kinds) == {"training"}:
+        return "evaluated on the run's own training tiles (deltaloco.evaluate --eval-set layouts=training)"
+    return (
+        "evaluated (in part) on the run's own training tiles: an evals CSV written before held-out "
+        "layouts (no layouts column), or layouts=training"
+    )
 
 
 def sr(item: str, suites: Sequence[str] = ("training",)) -> PerRun:
@@ -173,7 +195,7 @@ def build_sim(runset: RunSet, spec: TableSpec | None = None) -> Table:
         t.cells[(row, "iters_to_90")] = it_cell
         t.cells[(row, "hours_to_90")] = h_cell
     t.note(
-        "SR: stage-10 success rate per training terrain, mean ± sample std over training seeds; "
+        f"SR: stage-10 success rate per training terrain, {LAYOUTS_RULE}, mean ± sample std over training seeds; "
         "continuous avg. over hills/slope/stairs/steps/rough, overall avg. over all 8 terrains. "
         f"Iterations to 90%: first evaluation completing {paper.SR_WINDOW} consecutive evaluations "
         f"with mean stage-10 SR >= {paper.SR_THRESHOLD:.0%}; N/C: never reached within the logged iterations."
@@ -237,6 +259,7 @@ def build_fine(runset: RunSet, spec: TableSpec | None = None) -> Table:
         pv = _paper(paper.FINE, (arm.label, arm.map_tag))
         for key, fn in per.items():
             t.cells[(arm.name, key)] = seed_cell(t, runs, fn, what=what, paper_value=pv.get(key))
+    t.note(f"Stage-10 SR {LAYOUTS_RULE}.")
     return t
 
 
@@ -469,7 +492,8 @@ def build_ablation(runset: RunSet, spec: TableSpec | None = None) -> Table:
                 t, runs, metric, what=what, paper_value=pv.get(key), scale=scale, decimals=decimals
             )
     t.note(
-        "SR columns: mean ± sample std over training seeds. GT steppable-surface ratio and FT attention "
+        f"Stepping-stone SR {LAYOUTS_RULE}. SR columns: mean ± sample std over training seeds. GT "
+        "steppable-surface ratio and FT attention "
         "ratio: episode mean ± episode std pooled over all episodes of all seeds (as in the paper)."
     )
     return t

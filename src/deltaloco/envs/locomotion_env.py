@@ -155,6 +155,14 @@ class LocomotionEnv(VecEnv):
             tiles["spawn_z"],
         )
         self.tile_lookup = torch.as_tensor(terrain.tile_lookup, device=d)
+        # tiles per (type, stage) (0 where none), so each reset picks one of its (type, stage)'s tiles
+        self.tile_count = (self.tile_lookup >= 0).sum(-1).clamp(min=1)
+        # the rectangle a robot on each tile may walk on (the left_field termination) and the uniform
+        # spawn-offset half-ranges (dx, dy [m], dyaw [rad]); terrain without any range spawns as before,
+        # without a draw, so such envs see the random streams they always saw
+        self.tile_field_lo, self.tile_field_hi = tiles["field_lo"], tiles["field_hi"]
+        self.tile_spawn_range = tiles["spawn_range"]
+        self._random_spawn = bool((terrain.tiles.spawn_range > 0).any())
         self.num_cells = map_sampler.num_cells
         self.map_offsets = map_sampler.offsets
 
@@ -435,15 +443,18 @@ class LocomotionEnv(VecEnv):
             stage = self.curriculum.stage
             ttype = self.curriculum.terrain_type
             cols = self.tile_lookup.shape[2]
-            col = torch.randint(0, cols, (n,), device=d)
+            col = torch.randint(0, cols, (n,), device=d) % self.tile_count[ttype, stage]
             tile = self.tile_lookup[ttype, stage, col]
             tile = torch.where(tile >= 0, tile, self.tile_lookup[ttype, stage, 0])
         else:
             tile = self._eval_tiles
         self.tile_index.copy_(torch.where(mask, tile, self.tile_index))
         t = self.tile_index
-        yaw = self.tile_spawn_yaw[t]
-        pos = torch.cat([self.tile_spawn_xy[t], (self.tile_spawn_z[t] + self.spawn_height)[:, None]], dim=-1)
+        yaw, xy = self.tile_spawn_yaw[t], self.tile_spawn_xy[t]
+        if self._random_spawn:  # fixed at build time: no host sync
+            u = (2.0 * torch.rand(n, 3, device=d) - 1.0) * self.tile_spawn_range[t]
+            xy, yaw = xy + u[:, :2], yaw + u[:, 2]
+        pos = torch.cat([xy, (self.tile_spawn_z[t] + self.spawn_height)[:, None]], dim=-1)
         half = 0.5 * yaw
         zeros = torch.zeros_like(half)
         quat = torch.stack([zeros, zeros, torch.sin(half), torch.cos(half)], dim=-1)
@@ -572,7 +583,9 @@ def evaluate_stage10(
 ) -> dict[str, float]:
     """The paper's stage-10 protocol: per training terrain type, the success rate of one episode per env.
 
-    Env ``i`` is held on the ``stage`` tile of type ``i % K`` with the evaluation commands; an episode
+    Env ``i`` is held on a ``stage`` tile of type ``i % K`` (the middle one of the type's tiles at that
+    stage, ``count // 2``: with the ``stage_columns`` grid and 3 or more tiles per type, the robot's turn
+    keeps it on its type's tiles) with the evaluation commands; an episode
     succeeds when it ends without a failure and with ``forward_travel >= distance`` [m] (4.0 s horizon).
     ``policy(obs: TensorDict) -> actions (N, 12)`` is called deterministically under inference mode.
     Every env runs exactly its first episode; with fewer envs than types (N < K, a CPU run) the types
@@ -587,6 +600,7 @@ def evaluate_stage10(
         raise ValueError(
             f"the terrain has no tile at stage {stage} for every type; valid stages: grid.stages"
         )
+    middle = lookup[torch.arange(k, device=d), stage, env.tile_count[:, stage] // 2]
     idx = torch.arange(n, device=d)
     successes = torch.zeros(k, device=d)
     episodes = torch.zeros(k, device=d)
@@ -594,7 +608,7 @@ def evaluate_stage10(
         for r in range(-(-k // n) if n < k else 1):  # rounds, not envs (1 unless N < K)
             g = idx + r * n  # global episode index: type g % K, its (g // K)-th episode on that type
             types = g % k
-            env.set_eval_mode(True, tiles=lookup[types, stage, 0], distance=distance)
+            env.set_eval_mode(True, tiles=middle[types], distance=distance)
             finished = torch.zeros(n, dtype=torch.bool, device=d)
             result = torch.zeros(n, dtype=torch.bool, device=d)
             obs = env.get_observations()

@@ -4,8 +4,8 @@ Each failure condition is a pure function ``cond(env, **params) -> Tensor (N,) b
 ``_target_`` in ``conf/env/*.yaml: terminations`` (entries ``{_target_, params}``). The state read from
 ``env``: ``base_pos_w (N, 3)``, ``projected_gravity (N, 3)``, ``failure_contact (N, B) bool`` (base and thigh
 bodies touched anything during the policy step), ``terrain`` (``height(xy)``), ``base_lin_vel_w (N, 3)``,
-``base_ang_vel_b (N, 3)``, ``joint_pos``/``joint_vel (N, 12)``, ``q_nom (12,)``, ``episode_length_buf (N,)``
-and ``max_episode_length``.
+``base_ang_vel_b (N, 3)``, ``joint_pos``/``joint_vel (N, 12)``, ``q_nom (12,)``, ``episode_length_buf (N,)``,
+``max_episode_length``, ``tile_index (N,)`` and ``tile_field_lo``/``tile_field_hi (T, 2)``.
 """
 
 from __future__ import annotations
@@ -65,6 +65,15 @@ def implausible_state(
     jp = (env.joint_pos - env.q_nom).abs().amax(dim=-1)
     bad = (lin > max_lin_vel) | (ang > max_ang_vel) | (jv > max_joint_vel) | (jp > max_joint_offset)
     return bad | ~torch.isfinite(lin + ang + jv + jp)
+
+
+def left_field(env: Any, *, margin: float = 0.0) -> torch.Tensor:
+    """Base more than ``margin`` [m] outside the field of its tile (``tile_field_lo/hi (T, 2)`` by
+    ``tile_index (N,)``: the terrain of the tile's stage around it, or an evaluation field), so what a
+    robot meets off its tile is terrain of its stage or this failure (docs/terrain.md "Fields")."""
+    xy = env.base_pos_w[:, :2]
+    t = env.tile_index
+    return ((xy < env.tile_field_lo[t] - margin) | (xy > env.tile_field_hi[t] + margin)).any(-1)
 
 
 def time_out(env: Any) -> torch.Tensor:

@@ -74,7 +74,7 @@ def capture_attention_state(
     """
     from deltaloco.evaluation.protocol import StageRule
 
-    ctx.grid_types.add(item)
+    ctx.grid_items[(item, stage)] = None
     ctx.env_sizes.setdefault("grid", 1)
     env = ctx.grid_env()
     actor = ctx.actor(env)

@@ -21,6 +21,10 @@ from deltaloco.terrain.tile import Tile
 Generator = Callable[..., Tile]
 _CALL_ARGS = ("stage", "rng", "spec")
 
+HELDOUT_SEED_OFFSET = 1_000_000
+"""Terrain seeds from here on are held-out evaluation layouts (evaluation seed ``e`` -> ``OFFSET + e``); the
+training grid refuses them, so no evaluation tile is a tile any run trained on (docs/evaluation.md)."""
+
 
 def load_generators(
     entries: Mapping[str, Any] | DictConfig, *, what: str = "generators"

@@ -23,6 +23,23 @@ def _taper(x: np.ndarray, start: float, end: float, ramp: float) -> np.ndarray:
     return np.clip(np.minimum(x - start, end - x) / ramp, 0.0, 1.0)
 
 
+def _jitter(rng: np.random.Generator, jitter: float, landing_length: float, resolution: float) -> float:
+    """``U(0, jitter)`` [m] rounded to whole cells (ramps and risers stay on cell boundaries); no draw at
+    all for 0, so the tiles of runs made before the option are unchanged."""
+    if not 0.0 <= jitter <= landing_length:
+        raise ValueError(f"start_jitter must be in [0, landing_length={landing_length}] m, got {jitter}")
+    if jitter <= 0:
+        return 0.0
+    return min(float(np.round(rng.uniform(0.0, jitter) / resolution)) * resolution, jitter)
+
+
+def _scale(rng: np.random.Generator, jitter: float, name: str) -> float:
+    """``U(1 - jitter, 1 + jitter)``; no draw for 0 (tiles of runs made before the option are unchanged)."""
+    if not 0.0 <= jitter < 1.0:
+        raise ValueError(f"{name} must be in [0, 1), got {jitter}")
+    return float(rng.uniform(1.0 - jitter, 1.0 + jitter)) if jitter > 0 else 1.0
+
+
 def hills(
     stage: int,
     rng: np.random.Generator,
@@ -90,6 +107,8 @@ def slope(
     flights: Sequence[int],
     flight_length: float,
     landing_length: float,
+    start_jitter: float = 0.0,
+    grade_jitter: float = 0.0,
 ) -> Tile:
     """Inclined planes along x: e.g. up, a flat top, down.
 
@@ -98,14 +117,25 @@ def slope(
         flights: +1 for an ascending ramp, -1 for a descending one, in walking order.
         flight_length: horizontal length of each ramp [m].
         landing_length: flat part between ramps [m].
+        start_jitter: the first ramp starts ``U(0, start_jitter)`` later (whole cells) and the landing
+            after it is as much shorter [m], at most ``landing_length``.
+        grade_jitter: the tile's grade ``tan(angle)`` is scaled by ``U(1 - j, 1 + j)``, the same for every
+            ramp (so it still ends at level 0). With both jitters 0 (runs made before them) every seed
+            makes the same tile.
     """
     theta = at_stage(angle, stage, name="angle")
     if not 0 <= theta < 1.2:
         raise ValueError(f"slope angle must be in [0, 1.2) rad, got {theta}")
     x, _ = spec.coords()
-    grade = np.tan(theta)
+    grade = np.tan(theta) * _scale(rng, grade_jitter, "grade_jitter")
     profile, _ = flight_profile(
-        x, spec.pad_length, flights, flight_length, landing_length, lambda s: grade * s
+        x,
+        spec.pad_length,
+        flights,
+        flight_length,
+        landing_length,
+        lambda s: grade * s,
+        first_offset=_jitter(rng, start_jitter, landing_length, spec.resolution),
     )
     h = np.broadcast_to(profile[None, :], spec.shape)
     return make_tile(spec, h, np.ones(spec.shape, bool), end_height=float(profile[-1]), elements=("slope",))
@@ -121,6 +151,8 @@ def stairs(
     flights: Sequence[int],
     flight_length: float,
     landing_length: float,
+    start_jitter: float = 0.0,
+    height_jitter: float = 0.0,
 ) -> Tile:
     """Straight stair flights along x.
 
@@ -130,8 +162,14 @@ def stairs(
         flights: +1 ascending, -1 descending, in walking order.
         flight_length: horizontal length of each flight [m]; it holds ``floor(flight_length / depth)`` steps.
         landing_length: flat landing after each flight [m] (in addition to the last tread).
+        start_jitter: the first flight starts ``U(0, start_jitter)`` later (whole cells) and the landing
+            after it is as much shorter, which moves its risers [m], at most ``landing_length``.
+        height_jitter: the tile's riser height is scaled by ``U(1 - j, 1 + j)``, the same for every step
+            (so it still ends at level 0). With both jitters 0 (runs made before them) every seed makes
+            the same tile.
     """
     rise_h = at_stage(step_height, stage, name="step_height")
+    rise_h *= _scale(rng, height_jitter, "height_jitter")
     depth = at_stage(step_depth, stage, name="step_depth")
     if rise_h < 0 or depth <= 2 * spec.resolution:
         raise ValueError(
@@ -145,7 +183,15 @@ def stairs(
         # +1e-9: a point exactly on a riser belongs to the upper tread
         return rise_h * np.minimum(np.floor(s / depth + 1e-9), n_steps)
 
-    profile, _ = flight_profile(x, spec.pad_length, flights, n_steps * depth, landing_length, rise)
+    profile, _ = flight_profile(
+        x,
+        spec.pad_length,
+        flights,
+        n_steps * depth,
+        landing_length,
+        rise,
+        first_offset=_jitter(rng, start_jitter, landing_length, spec.resolution),
+    )
     h = np.broadcast_to(profile[None, :], spec.shape)
     return make_tile(spec, h, np.ones(spec.shape, bool), end_height=float(profile[-1]), elements=("stairs",))
 

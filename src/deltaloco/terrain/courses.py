@@ -8,7 +8,7 @@ finish line and the time limit ``(finish_x - spawn_x) / speed * time_factor`` pe
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -27,7 +27,7 @@ from deltaloco.terrain.tile import TileSpec, at_stage
 _SEGMENT_KEYS = {"type", "stage", "length", "params"}
 
 
-def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
+def build_courses(cfg: Mapping[str, Any], *, seed: int | Sequence[int]) -> TerrainMap:
     """Build every course of ``cfg.courses.layout``.
 
     Args:
@@ -35,7 +35,8 @@ def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
             ``courses`` (``width``, ``start_length``, ``end_length``, ``segment_pad``, ``speed``,
             ``time_factor``, ``border``, ``layout``: course name -> list of segments ``{type, stage,
             length, params}``).
-        seed: same seed -> bit-identical arrays.
+        seed: same seed -> bit-identical arrays. Several seeds: one copy of every course per seed (its
+            own layout), the copy of ``seed[j]`` in tile column ``j`` (``tile_index(course, 0, j)``).
 
     Raises:
         ValueError: a segment names an unknown type (the message lists the valid ones) or has unknown keys.
@@ -52,8 +53,12 @@ def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
     start_len, end_len = float(cc["start_length"]), float(cc["end_length"])
     ny = int(round(width / res))
 
+    seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(s) for s in seed]
+    if not seeds:
+        raise ValueError("build_courses needs at least one seed")
     strips, meta, segs = [], [], []
-    for k, (course, segments) in enumerate(cc["layout"].items()):  # four courses, a few segments each
+    layout = [(j, s, course, segs_) for j, s in enumerate(seeds) for course, segs_ in cc["layout"].items()]
+    for k, (j, layout_seed, course, segments) in enumerate(layout):  # 4 courses per seed, a few segments
         level, x = 0.0, start_len
         parts = [np.zeros((ny, int(round(start_len / res))), np.float32)]
         masks = [np.ones_like(parts[0], bool)]
@@ -77,7 +82,7 @@ def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
                 pad_length=float(cc["segment_pad"]),
                 pit_depth=cfg["pit_depth"],  # validated and normalised by __post_init__
             )
-            tile = gen(stage, tile_rng(seed, f"{course}/{name}", s_i), spec=spec)
+            tile = gen(stage, tile_rng(layout_seed, f"{course}/{name}", s_i), spec=spec)
             parts.append(tile.heights + np.float32(level))
             masks.append(tile.steppable)
             length = tile.heights.shape[1] * res
@@ -87,7 +92,7 @@ def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
         parts.append(np.full((ny, int(round(end_len / res))), level, np.float32))
         masks.append(np.ones_like(parts[-1], bool))
         strips.append((np.concatenate(parts, 1), np.concatenate(masks, 1), level))
-        meta.append((course, x, x + end_len))
+        meta.append((course, x, x + end_len, j))
 
     nx = max(s[0].shape[1] for s in strips)
     # shorter courses continue flat at their final level up to the longest one
@@ -108,17 +113,22 @@ def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
     speed, factor = float(cc["speed"]), float(cc["time_factor"])
     if speed <= 0 or factor <= 0:
         raise ValueError(f"courses.speed and courses.time_factor must be > 0, got {speed}, {factor}")
+    names = tuple(dict.fromkeys(m[0] for m in meta))
+    size_xy = np.stack([[m[2] for m in meta], np.full(n, width)], -1).astype(np.float64)
     tiles = TileTable(
         origin_xy=origin_xy,
-        size_xy=np.stack([[m[2] for m in meta], np.full(n, width)], -1).astype(np.float64),
-        type_index=np.arange(n, dtype=np.int64),
+        size_xy=size_xy,
+        type_index=np.array([names.index(m[0]) for m in meta], dtype=np.int64),
         stage=np.zeros(n, dtype=np.int64),
-        column=np.zeros(n, dtype=np.int64),
+        column=np.array([m[3] for m in meta], dtype=np.int64),
         spawn_xy=spawn_xy,
         spawn_yaw=np.zeros(n),
         spawn_z=nearest_height(heights, origin, res, spawn_xy),
         finish_x=finish_x,
         time_limit=(finish_x - spawn_xy[:, 0]) / speed * factor,
+        field_lo=origin_xy.copy(),  # the course's own strip: leaving it sideways ends the episode
+        field_hi=origin_xy + size_xy,
+        spawn_range=np.zeros((n, 3)),
     )
     heights.flags.writeable = False
     steppable.flags.writeable = False
@@ -128,9 +138,9 @@ def build_courses(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
         resolution=res,
         origin=origin,
         tiles=tiles,
-        type_names=tuple(m[0] for m in meta),
+        type_names=names,
         segments=tuple(
             Segment(tile=k, x_start=a, x_end=b, type_name=t, stage=s, elements=e) for k, a, b, t, s, e in segs
         ),
-        tile_lookup=build_lookup(tiles.type_index, tiles.stage, tiles.column, n),
+        tile_lookup=build_lookup(tiles.type_index, tiles.stage, tiles.column, len(names)),
     )

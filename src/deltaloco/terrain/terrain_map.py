@@ -54,6 +54,11 @@ class TileTable:
         spawn_z: ``(T,) float64`` terrain height at the spawn point [m].
         finish_x: ``(T,) float64`` world x of the finish line [m] (courses; NaN for training tiles).
         time_limit: ``(T,) float64`` course time limit [s] (NaN for training tiles).
+        field_lo, field_hi: ``(T, 2) float64`` world corners of the tile's *field* [m]: the rectangle of
+            terrain a robot spawned on the tile may walk on (terrain of its stage; an evaluation field);
+            the ``left_field`` termination ends an episode whose base leaves it.
+        spawn_range: ``(T, 3) float64`` half-ranges of the uniform spawn offsets from ``spawn_xy`` and
+            ``spawn_yaw``: ``(dx [m], dy [m], dyaw [rad])``, all on the flat pad (zeros: a fixed spawn).
     """
 
     origin_xy: np.ndarray
@@ -66,6 +71,9 @@ class TileTable:
     spawn_z: np.ndarray
     finish_x: np.ndarray
     time_limit: np.ndarray
+    field_lo: np.ndarray
+    field_hi: np.ndarray
+    spawn_range: np.ndarray
 
     def __len__(self) -> int:
         return int(self.type_index.shape[0])

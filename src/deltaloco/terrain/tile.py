@@ -194,6 +194,7 @@ def flight_profile(
     flight_length: float,
     landing_length: float,
     rise,
+    first_offset: float = 0.0,
 ) -> tuple[np.ndarray, float]:
     """Piecewise 1-D height profile of up/down flights separated by flat landings.
 
@@ -204,22 +205,28 @@ def flight_profile(
         flight_length: horizontal length of each flight [m].
         landing_length: flat landing between flights [m].
         rise: function ``s -> height gain`` for the distance ``s (nx,)`` [m] travelled into a flight.
+        first_offset: the first flight starts this much later and the landing after it is as much
+            shorter, so every later flight stays in place [m], in ``[0, landing_length]``.
 
     Returns:
         ``h (nx,)`` [m] and the level after the last flight [m].
     """
     if any(f not in (-1, 1) for f in flights):
         raise ValueError(f"flights must be a list of +1 (up) / -1 (down), got {list(flights)}")
+    if not 0.0 <= first_offset <= landing_length:
+        raise ValueError(
+            f"first_offset must be in [0, landing_length={landing_length}] m, got {first_offset}"
+        )
     h = np.zeros_like(x, dtype=np.float64)
     level = 0.0
-    x0 = start
+    x0 = start + first_offset
     full = float(rise(np.array([flight_length]))[0])
-    for sign in flights:  # a handful of flights per tile, not a hot loop
+    for k, sign in enumerate(flights):  # a handful of flights per tile, not a hot loop
         s = np.clip(x - x0, 0.0, flight_length)
         inside = x >= x0
         h = np.where(inside, level + sign * rise(s), h)
         level += sign * full
-        x0 += flight_length + landing_length
+        x0 += flight_length + landing_length - (first_offset if k == 0 else 0.0)
     return h, level
 
 
