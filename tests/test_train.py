@@ -75,8 +75,20 @@ def _env_ready() -> bool:
 needs_env = pytest.mark.skipif(not _env_ready(), reason="deltaloco.envs.make_env is not available")
 
 
+# two stages at 5 cm cells: the default grid (3 tiles per type and stage) takes newton ~40 s and 5 GB to build
+SMALL_TERRAIN = ["terrain.grid.stages=[1,10]", "terrain.resolution=0.05"]
+
+
 def _smoke(tmp_path, *extra):
-    return compose(["train=smoke", f"train.runs_dir={tmp_path}", "train.runner.num_steps_per_env=4", *extra])
+    return compose(
+        [
+            "train=smoke",
+            f"train.runs_dir={tmp_path}",
+            "train.runner.num_steps_per_env=4",
+            *SMALL_TERRAIN,
+            *extra,
+        ]
+    )
 
 
 def _check_metrics(run_dir, iterations):

@@ -47,9 +47,14 @@ def test_blocks_remove_the_blow_ups_far_from_one_heightfields_centre():
     from deltaloco.config import compose
     from deltaloco.envs import make_env
 
+    # the 51 m x 43 m grid this was measured on: one tile per (type, stage), stage rows (runs before 2026-12-22)
+    old_grid = ["terrain.grid.arrangement=stage_rows"]
+    old_grid += [
+        f"terrain.grid.columns.{t}={min(1, int(c))}" for t, c in compose().terrain.grid.columns.items()
+    ]
     counts = {}
     for block in ("null", "6.0"):
-        env = make_env(compose([f"env.solver.terrain_block={block}"]), "cpu", num_envs=32)
+        env = make_env(compose([f"env.solver.terrain_block={block}", *old_grid]), "cpu", num_envs=32)
         k = env.terminations.names.index("implausible_state")
         torch.manual_seed(0)
         n = 0

@@ -21,15 +21,8 @@ from typing import Any
 import numpy as np
 
 from deltaloco.terrain.catalog import HELDOUT_SEED_OFFSET, load_generators, pick
-from deltaloco.terrain.grid import end_pad_length, grid_tile, spawn_range
-from deltaloco.terrain.terrain_map import (
-    Segment,
-    TerrainMap,
-    TileTable,
-    assemble,
-    build_lookup,
-    nearest_height,
-)
+from deltaloco.terrain.grid import end_pad_length, grid_tile, spawn_range, tiles_terrain
+from deltaloco.terrain.terrain_map import TerrainMap, assemble
 from deltaloco.terrain.tile import MAX_STAGE, TileSpec
 
 
@@ -98,49 +91,22 @@ def build_eval_fields(
     n = len(meta)
     origin_xy = np.array([[m[3] * spec.length, m[2] * width] for m in meta], dtype=np.float64)
     offset = np.array([0.0, cells * spec.resolution])  # the tile inside its field
-    spawn_xy = origin_xy + offset + np.array([m[4] for m in meta], dtype=np.float64)
-    size_xy = np.tile([spec.length, width], (n, 1)).astype(np.float64)
-    type_index = np.array([m[0] for m in meta], dtype=np.int64)
-    stages = np.array([m[1] for m in meta], dtype=np.int64)
-    column = np.array([m[3] for m in meta], dtype=np.int64)
-    nan = np.full(n, np.nan)
-    tiles = TileTable(
+    size_xy = np.tile([spec.length, width], (n, 1))
+    return tiles_terrain(
+        heights,
+        steppable,
+        origin,
+        resolution=spec.resolution,
+        length=spec.length,
+        type_names=types,
+        meta=[(m[0], m[1], m[3], m[5], m[6]) for m in meta],
         origin_xy=origin_xy,
         size_xy=size_xy,
-        type_index=type_index,
-        stage=stages,
-        column=column,
-        spawn_xy=spawn_xy,
-        spawn_yaw=np.array([m[5] for m in meta], dtype=np.float64),
-        spawn_z=nearest_height(heights, origin, spec.resolution, spawn_xy),
-        finish_x=nan,
-        time_limit=nan.copy(),
+        spawn_xy=origin_xy + offset + np.array([m[4] for m in meta], dtype=np.float64),
         # the flat strip behind the pad (the previous field's run-out, or the border) belongs to the field
         field_lo=origin_xy - [end_pad, 0.0],
         field_hi=origin_xy + size_xy,
         spawn_range=np.tile(spawn_r, (n, 1)),
-    )
-    heights.flags.writeable = False
-    steppable.flags.writeable = False
-    return TerrainMap(
-        heights=heights,
-        steppable=steppable,
-        resolution=spec.resolution,
-        origin=origin,
-        tiles=tiles,
-        type_names=types,
-        segments=tuple(
-            Segment(
-                tile=i,
-                x_start=float(origin_xy[i, 0]),
-                x_end=float(origin_xy[i, 0] + spec.length),
-                type_name=types[m[0]],
-                stage=m[1],
-                elements=m[6],
-            )
-            for i, m in enumerate(meta)
-        ),
-        tile_lookup=build_lookup(type_index, stages, column, len(types)),
     )
 
 

@@ -174,33 +174,70 @@ def build_training_grid(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
     else:
         field_lo = origin_xy * [0.0, 1.0] - [end_pad, 0.0]
         field_hi = np.stack([np.full(len(meta), n_cols * spec.length), origin_xy[:, 1] + spec.width], -1)
+    return tiles_terrain(
+        heights,
+        steppable,
+        origin,
+        resolution=spec.resolution,
+        length=spec.length,
+        type_names=type_names,
+        meta=[(m[0], m[1], m[2], m[5], m[6]) for m in meta],
+        origin_xy=origin_xy,
+        size_xy=np.tile(size, (len(meta), 1)),
+        spawn_xy=spawn_xy,
+        field_lo=field_lo,
+        field_hi=field_hi,
+        spawn_range=np.tile(spawn, (len(meta), 1)),
+    )
+
+
+def tiles_terrain(
+    heights: np.ndarray,
+    steppable: np.ndarray,
+    origin: tuple[float, float],
+    *,
+    resolution: float,
+    length: float,
+    type_names: tuple[str, ...],
+    meta: list[tuple[int, int, int, float, tuple[str, ...]]],
+    origin_xy: np.ndarray,
+    size_xy: np.ndarray,
+    spawn_xy: np.ndarray,
+    field_lo: np.ndarray,
+    field_hi: np.ndarray,
+    spawn_range: np.ndarray,
+) -> TerrainMap:
+    """The :class:`TerrainMap` of a layout of generated tiles (the training grid, evaluation fields): per
+    tile ``meta`` = ``(type index, stage, column, spawn yaw, elements)`` and the ``(T, 2)`` / ``(T, 3)``
+    arrays; no finish lines or time limits, one segment per tile of ``length`` [m], the (type, stage,
+    column) lookup, arrays made read-only."""
     type_index = np.array([m[0] for m in meta], dtype=np.int64)
-    stage_arr = np.array([m[1] for m in meta], dtype=np.int64)
+    stage = np.array([m[1] for m in meta], dtype=np.int64)
     column = np.array([m[2] for m in meta], dtype=np.int64)
     nan = np.full(len(meta), np.nan)
     tiles = TileTable(
-        origin_xy=origin_xy,
-        size_xy=np.tile(size, (len(meta), 1)).astype(np.float64),
+        origin_xy=np.asarray(origin_xy, dtype=np.float64),
+        size_xy=np.asarray(size_xy, dtype=np.float64),
         type_index=type_index,
-        stage=stage_arr,
+        stage=stage,
         column=column,
-        spawn_xy=spawn_xy,
-        spawn_yaw=np.array([m[5] for m in meta], dtype=np.float64),
-        spawn_z=nearest_height(heights, origin, spec.resolution, spawn_xy),
+        spawn_xy=np.asarray(spawn_xy, dtype=np.float64),
+        spawn_yaw=np.array([m[3] for m in meta], dtype=np.float64),
+        spawn_z=nearest_height(heights, origin, resolution, spawn_xy),
         finish_x=nan,
         time_limit=nan.copy(),
-        field_lo=field_lo.astype(np.float64),
-        field_hi=field_hi.astype(np.float64),
-        spawn_range=np.tile(spawn, (len(meta), 1)),
+        field_lo=np.asarray(field_lo, dtype=np.float64),
+        field_hi=np.asarray(field_hi, dtype=np.float64),
+        spawn_range=np.asarray(spawn_range, dtype=np.float64),
     )
     segments = tuple(
         Segment(
             tile=i,
             x_start=float(origin_xy[i, 0]),
-            x_end=float(origin_xy[i, 0] + spec.length),
+            x_end=float(origin_xy[i, 0] + length),
             type_name=type_names[m[0]],
             stage=m[1],
-            elements=m[6],
+            elements=m[4],
         )
         for i, m in enumerate(meta)
     )
@@ -209,10 +246,10 @@ def build_training_grid(cfg: Mapping[str, Any], *, seed: int) -> TerrainMap:
     return TerrainMap(
         heights=heights,
         steppable=steppable,
-        resolution=spec.resolution,
+        resolution=resolution,
         origin=origin,
         tiles=tiles,
         type_names=type_names,
         segments=segments,
-        tile_lookup=build_lookup(type_index, stage_arr, column, len(type_names)),
+        tile_lookup=build_lookup(type_index, stage, column, len(type_names)),
     )
