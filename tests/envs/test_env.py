@@ -142,7 +142,8 @@ def test_stage10_evaluation_covers_every_type_with_fewer_envs_than_types(env):
     assert list(rates) == list(env.terrain_map.type_names) and k > env.num_envs
     # standing still for 0.2 s never travels 3.2 m: a success rate of exactly 0 on every type, no NaN
     assert all(v == 0.0 for v in rates.values())
-    assert tiles_seen >= set(env.tile_lookup[:, stage, 0].tolist())
+    middle = env.tile_lookup[torch.arange(k), stage, env.tile_count[:, stage] // 2]  # each type's middle tile
+    assert tiles_seen >= set(middle.tolist())
     assert env._fixed_tiles is None  # back in training mode
     capped = evaluate_stage10(env, still, stage=stage, distance=0.0, episodes_per_type=0)
     assert all(v != v for v in capped.values())  # no episode counted: NaN, not a made-up rate
@@ -222,7 +223,8 @@ def test_training_evaluator_restores_the_training_state_exactly(env):
 
     rates = Stage10Evaluator(cfg=cfg, env=env)(policy=still)
     assert set(rates) == set(env.terrain_map.type_names) and env._fixed_tiles is None
-    assert seen_tiles >= set(env.tile_lookup[:, stage, 0].tolist())  # it really moved the envs
+    middle = env.tile_lookup[torch.arange(len(rates)), stage, env.tile_count[:, stage] // 2]
+    assert seen_tiles >= set(middle.tolist())  # it really moved the envs
     after = _state_tensors(env)
     assert {k: v.data_ptr() for k, v in after.items()} == ptrs  # restored in place (CUDA-graph safe)
     assert [k for k in before if not torch.equal(before[k], after[k])] == []
