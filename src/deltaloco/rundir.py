@@ -360,16 +360,6 @@ class RunDir:
         """``evals/*.csv``, sorted by name (their names are time stamps)."""
         return sorted(self.evals_dir.glob("*.csv"))
 
-    def new_eval_path(self, iteration: int, suffix: str = ".csv", out_dir: Path | None = None) -> Path:
-        """``<evals>/<UTC stamp>-<iteration><suffix>`` (``out_dir`` instead of ``evals/`` if given); if
-        taken, ``..._1``, ``_2``... (they sort after it). Nothing is created."""
-        folder = Path(out_dir) if out_dir is not None else self.evals_dir
-        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        path, k = folder / f"{stamp}-{iteration}{suffix}", 1
-        while path.exists():
-            path, k = folder / f"{stamp}-{iteration}_{k}{suffix}", k + 1
-        return path
-
     # ---- what to tell the user ---------------------------------------------------------------------------
     def describe(self) -> str:
         """One line: name, state, iterations, where the latest checkpoint is."""
