@@ -11,7 +11,8 @@
 #   bash tools/gpu/session.sh timing <commit> <s per arm> [hydra overrides...]  # Table III's timing runs:
 #     short runs of each TIMING_ARMS entry (default "ame:std delta:std ame:high delta:high"), one after
 #     another in this call, TIMING_ITERS iterations each (default 12), seed TIMING_SEED (0), TIMING_ENVS
-#     envs (4096), under runs/gpu-timing/; copied to $OUT/timing/<name>/ (docs/tables.md "Timing runs")
+#     envs (4096), env.cuda_graph TIMING_GRAPH (physics), DELTA arms on encoder.sampler TIMING_DELTA_SAMPLER
+#     (fused), under runs/gpu-timing/; copied to $OUT/timing/<name>/ (docs/tables.md "Timing runs")
 #     (BENCH_MODES="physics step": env modes to bench; BENCH_ENCODERS=0: skip the encoder bench;
 #      PROFILE_ENCODER=1: profile DELTA's training step first and resume compiled if that is >= 1.3x faster)
 # Everything worth keeping is copied under $OUT (bench/ and run/).
@@ -90,7 +91,10 @@ elif [[ $mode == timing ]]; then
     enc=${arm%%:*} map=${arm##*:}
     name=timing-$enc-$map-${envs}env-s$seed
     echo "== $name"
-    python -m deltaloco.train encoder="$enc" map="$map" env.num_envs="$envs" env.cuda_graph=physics \
+    extra=()  # DELTA variants on their fused sampler (TIMING_DELTA_SAMPLER=reference for the other)
+    [[ $enc == delta* ]] && extra=(encoder.sampler="${TIMING_DELTA_SAMPLER:-fused}")
+    python -m deltaloco.train encoder="$enc" map="$map" env.num_envs="$envs" \
+      env.cuda_graph="${TIMING_GRAPH:-physics}" "${extra[@]}" \
       seed="$seed" train.runs_dir=runs/gpu-timing train.run_name="$name" \
       train.max_iterations="${TIMING_ITERS:-12}" train.max_wall_s="$train_s" train.eval_interval=100000 \
       train.runner.save_interval=100000 train.print_every=1 "${@:4}" 2>&1 | grep -v "^Module" | tail -4
