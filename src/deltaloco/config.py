@@ -145,6 +145,7 @@ INVOCATION_KEYS = (
     "train.runner.algorithm.batch_buffers",
     "train.runner.algorithm.joint_encoder_pass",
     "env.cuda_graph",
+    "env.fused_kernels",  # warp kernels or their torch reference for the maps and substep state: same numbers
     # the encoder's execution options, also in the copies of its config the runner's models hold
     *(f"{node}.{key}" for node in ENCODER_NODES for key in ENCODER_EXECUTION_KEYS),
     "train.runs_dir",

@@ -20,6 +20,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from deltaloco.config import compose, group_options
 from deltaloco.models.common import instantiate_encoder
+from deltaloco.models.terrain_model import export_copy
 from deltaloco.obs_layout import PROPRIO_DIM, MapSpec
 
 PAPER_MFLOPS: dict[tuple[str, str], float] = {
@@ -71,10 +72,12 @@ def example_inputs(spec: MapSpec, batch: int = 1, device: str = "cpu", seed: int
 
 
 def count_flops(encoder: nn.Module, spec: MapSpec) -> int:
-    """FLOPs of one batch-1 forward pass of ``encoder`` (matrix products only, 2 per MAC)."""
+    """FLOPs of one batch-1 forward pass of ``encoder`` (matrix products only, 2 per MAC), counted on its
+    reference path (:func:`~deltaloco.models.terrain_model.export_copy`): a fast path computes the same
+    products, some of them as elementwise multiply-sums that the counter does not see."""
     proprio, elevation_map = example_inputs(spec)
     with torch.no_grad(), FlopCounterMode(display=False) as counter:
-        encoder(proprio, elevation_map)
+        export_copy(encoder)(proprio, elevation_map)
     return int(counter.get_total_flops())
 
 

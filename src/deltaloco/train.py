@@ -364,7 +364,11 @@ def _open_records(
         "host": socket.gethostname(),
         "machine": machine_id(),
         "world_size": dist.world_size,
-        "cuda_graph": str(call.cuda_graph if call.cuda_graph is not None else cfg.env.get("cuda_graph")),
+        # the mode the env runs ("auto" resolved), not the requested one (that is in config.yaml)
+        "cuda_graph": str(
+            getattr(runner.env, "cuda_graph_mode", None)
+            or (call.cuda_graph if call.cuda_graph is not None else cfg.env.get("cuda_graph"))
+        ),
     }
     for key in ENCODER_EXECUTION_KEYS:  # iteration times depend on them
         if OmegaConf.select(cfg, f"encoder.{key}") is not None:

@@ -171,33 +171,69 @@ def encoder_pair(name, spec, seed=0):
     return ref, fused
 
 
+def _forward_backward(enc, proprio, elevation_map, weights):
+    """Embedding, info and the gradients of a PPO-like loss w.r.t. every parameter and the raw references."""
+    raw = enc.reference.detach().clone().requires_grad_(True)  # the raw references / offsets
+    enc.reference = raw
+    emb, info = enc.forward_with_info(proprio, elevation_map)
+    # a per-sample mean like PPO's losses (gradients O(0.1))
+    loss = (emb * weights).mean() + info["sampling_locations"].square().mean()
+    names = [k for k, _ in enc.named_parameters()]
+    grads = torch.autograd.grad(loss, [p for _, p in enc.named_parameters()] + [raw])
+    return {"embedding": emb.detach(), **info, **dict(zip([*names, "reference"], grads))}
+
+
+def _max_diff(a, b):
+    return {k: float((a[k].double() - b[k].double()).abs().max()) for k in a}
+
+
 @pytest.mark.parametrize("map_name", ["std", "high"])
 @pytest.mark.parametrize("name", VARIANTS)
 def test_fused_delta_equals_reference_in_outputs_and_every_gradient(name, map_name):
+    """The same function: equal to 1e-10 in float64. In float32 the fused path is as close to the float64
+    truth as the reference is: on these rough maps with moving locations the float32 reference itself is
+    up to ~1e-4 (embedding) / ~4e-3 (gradients) off its float64 value, so two float32 implementations agree
+    only as far as their summation orders do (docs/encoders.md)."""
     spec = named_map(map_name)
     ref, fused = encoder_pair(name, spec)
     assert ref.sampler == "reference" and fused.sampler == "fused"
     proprio, elevation_map = fresh_inputs(spec, batch=6, seed=11)
     weights = torch.randn(6, 64, generator=torch.Generator().manual_seed(5))
-    results = []
-    for enc in (ref, fused):
-        raw = enc.reference.detach().clone().requires_grad_(True)  # the raw references / offsets
-        enc.reference = raw
-        emb, info = enc.forward_with_info(proprio, elevation_map)
-        # a per-sample mean like PPO's losses (gradients O(0.1), so 1e-5 is ~1e-4 relative)
-        loss = (emb * weights).mean() + info["sampling_locations"].square().mean()
-        names = [k for k, _ in enc.named_parameters()]
-        grads = torch.autograd.grad(loss, [p for _, p in enc.named_parameters()] + [raw])
-        results.append((emb, info, dict(zip([*names, "reference"], grads))))
-    (emb_r, info_r, grad_r), (emb_f, info_f, grad_f) = results
-    assert float(emb_r.detach().std()) > 0.1
-    assert (emb_f - emb_r).abs().max() < 1e-5
-    for key in info_r:
-        assert (info_f[key] - info_r[key]).abs().max() < 1e-5, key
-    assert grad_r.keys() == grad_f.keys() and len(grad_r) > 20
-    for key in grad_r:
-        assert (grad_f[key] - grad_r[key]).abs().max() < 1e-5, key
-    assert grad_r["reference"].abs().max() > 1e-3  # the sampling offsets really get gradients
+    out = {}
+    for tag, enc in (("ref", ref), ("fused", fused)):
+        out[tag] = _forward_backward(copy.deepcopy(enc), proprio, elevation_map, weights)
+        d = torch.float64
+        out[tag + "64"] = _forward_backward(
+            copy.deepcopy(enc).to(d), proprio.to(d), elevation_map.to(d), weights.to(d)
+        )
+    assert float(out["ref"]["embedding"].std()) > 0.1
+    assert len(out["ref"]) > 25 and out["ref"].keys() == out["fused"].keys()
+    assert float(out["ref"]["reference"].abs().max()) > 1e-3  # the sampling offsets really get gradients
+    exact = _max_diff(out["fused64"], out["ref64"])
+    assert max(exact.values()) < 1e-10, exact
+    err_ref, err_fused = _max_diff(out["ref"], out["ref64"]), _max_diff(out["fused"], out["ref64"])
+    for key in err_ref:
+        assert err_fused[key] <= 2 * err_ref[key] + 2e-6, (key, err_fused[key], err_ref[key])
+
+
+def test_fused_attention_step_equals_the_reference_in_float32():
+    """The attention step alone (no sampling between layers to amplify rounding): < 1e-5 in float32."""
+    torch.manual_seed(3)
+    enc = DeltaEncoder(**GEO)
+    layer = enc.layers[0]
+    query = torch.randn(64, 64, requires_grad=True)
+    tokens = torch.randn(64, 4, 8, 64, requires_grad=True)
+    got, want = layer.attend_fused(query, tokens), layer.attend(query, tokens)
+    for g, w in zip(got, want):
+        assert float((g - w).abs().max()) < 1e-5
+    params = [query, tokens, *layer.parameters()]
+    loss_w = lambda out: out[0].square().sum() + out[1].square().sum()  # noqa: E731
+    g_got = torch.autograd.grad(loss_w(got), params, allow_unused=True)
+    g_want = torch.autograd.grad(loss_w(want), params, allow_unused=True)
+    pairs = [(a, b) for a, b in zip(g_got, g_want) if b is not None]
+    assert len(pairs) > 8
+    for a, b in pairs:  # parameter gradients sum over the batch: relative
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("name", VARIANTS)
@@ -227,7 +263,14 @@ def test_delta_flops_stay_the_papers_under_the_fused_sampler():
         with torch.no_grad(), FlopCounterMode(display=False) as counter:
             enc(proprio, elevation_map)
         per_module[sampler] = {k: sum(v.values()) for k, v in counter.get_flop_counts().items()}
-    assert per_module["fused"] == per_module["reference"]  # the same products in the same modules
+    ref, fused = per_module["reference"], per_module["fused"]
+    # The fused attention computes the scores q.k and the context a.v as multiply-sums, which the counter
+    # does not see (2,048 FLOPs per layer, docs/encoders.md); every other product is the same, per module.
+    assert ref["Global"] - fused["Global"] == 2_048 * 3
+    assert ref["DeltaEncoder"] - fused["DeltaEncoder"] == 2_048 * 3
+    assert {k: v for k, v in ref.items() if k not in ("Global", "DeltaEncoder")} == {
+        k: v for k, v in fused.items() if k not in ("Global", "DeltaEncoder")
+    }
 
 
 def test_sampler_is_validated_and_export_copies_use_the_reference():

@@ -40,30 +40,34 @@ def test_update_with_the_fused_sampler_matches_the_reference(smoothness_coef):
         assert alg.actor.encoder.sampler == sampler
         torch.manual_seed(1)
         fill(alg)
-        before = alg.actor.mlp[0].weight.detach().clone()
+        before = _params(alg)
         torch.manual_seed(2)
         losses = alg.update()
-        params = {
-            f"{part}.{k}": p.detach().clone()
-            for part in ("actor", "critic")
-            for k, p in getattr(alg, part).named_parameters()
-        }
-        results[sampler] = (alg.storage.actions.clone(), losses, params, alg.learning_rate)
-    (actions_r, losses_r, params_r, lr), (actions_f, losses_f, params_f, _) = results.values()
+        steps = {k: p - before[k] for k, p in _params(alg).items()}  # what the update changed
+        results[sampler] = (alg.storage.actions.clone(), losses, steps, alg.learning_rate)
+    (actions_r, losses_r, steps_r, lr), (actions_f, losses_f, steps_f, _) = results.values()
     torch.testing.assert_close(actions_f, actions_r, rtol=0, atol=1e-5)  # same rollout
     assert losses_r.keys() == losses_f.keys() and "surrogate" in losses_r
     for key in losses_r:
         assert losses_f[key] == pytest.approx(losses_r[key], rel=1e-5, abs=1e-6), key
-    assert params_r.keys() == params_f.keys() and len(params_r) > 20
-    assert float((params_r["actor.mlp.0.weight"] - before).abs().max()) > 1e-4  # the update learned
-    for key, value in params_r.items():
+    assert steps_r.keys() == steps_f.keys() and len(steps_r) > 20
+    assert float(steps_r["actor.mlp.0.weight"].abs().max()) > 1e-4  # the update learned
+    for key, step in steps_r.items():
         if key.endswith(".b_k"):
             # The key bias's true gradient is zero (a softmax ignores a shift shared by all keys), so
             # Adam turns its rounding noise into steps of up to ~lr in both runs: only bounded here.
-            assert float((params_f[key] - value).abs().max()) < 4 * lr
+            assert float(steps_f[key].abs().max()) < 4 * lr
             continue
-        # Adam divides each step by the gradient's running size: an element whose gradient is near zero
-        # moves by a sizeable part of lr on rounding alone, hence the absolute tolerance lr / 10.
-        torch.testing.assert_close(
-            params_f[key], value, rtol=1e-5, atol=lr / 10, msg=lambda m, key=key: f"{key}: {m}"
-        )
+        # Adam divides each step by the gradient's running size, so an element whose gradient is near zero
+        # moves by up to ~lr per step on float32 rounding alone (either path's summation order): the steps
+        # are compared as whole tensors, relative to their size.
+        rel = float((steps_f[key] - step).norm() / step.norm().clamp_min(1e-12))
+        assert rel < 1e-2, (key, rel)
+
+
+def _params(alg: SmoothPPO) -> dict[str, torch.Tensor]:
+    return {
+        f"{part}.{k}": p.detach().clone()
+        for part in ("actor", "critic")
+        for k, p in getattr(alg, part).named_parameters()
+    }

@@ -31,6 +31,7 @@ from deltaloco.envs.rewards import RewardManager
 from deltaloco.envs.terminations import TerminationManager
 from deltaloco.maps import ElevationMapSampler, MapNoise, quat_rotate_inverse, sample_noisy_map
 from deltaloco.obs_layout import NUM_JOINTS, PROPRIO_DIM, SUCCESS_DISTANCE
+from deltaloco.warp_streams import warp_stream
 
 logger = logging.getLogger(__name__)
 
@@ -271,7 +272,7 @@ class LocomotionEnv(VecEnv):
             device = wp.get_device(str(self.device))
             self._state_views = (device, [wp.from_torch(t) for t in ins], [wp.from_torch(t) for t in outs])
         device, ins, outs = self._state_views
-        stream = wp.stream_from_torch(torch.cuda.current_stream(self.device)) if device.is_cuda else None
+        stream = warp_stream(self.device)
         wp.launch(
             substep_state_kernel,
             dim=self.num_envs,
@@ -364,6 +365,7 @@ class LocomotionEnv(VecEnv):
             graph = torch.cuda.CUDAGraph()
             if self._graph_pool is None:
                 self._graph_pool = torch.cuda.graph_pool_handle()
+            stream = torch.cuda.current_stream(self.device)
             try:
                 torch.cuda.synchronize(self.device)
                 with torch.cuda.graph(graph, pool=self._graph_pool), self.sim.external_capture():
@@ -372,8 +374,7 @@ class LocomotionEnv(VecEnv):
             except Exception as err:  # noqa: BLE001 - any capture failure falls back, logged
                 loop = "conditional" if conditional else "unrolled"
                 errors.append(f"{loop} solver loop: {type(err).__name__}: {err}"[:400])
-                with contextlib.suppress(Exception):
-                    torch.cuda.synchronize(self.device)
+                self._recover_from_capture(stream)
                 self._graph_pool = None  # a fresh pool for the next attempt
                 continue
             self._step_graphs[key] = graph
@@ -388,6 +389,18 @@ class LocomotionEnv(VecEnv):
         )
         self.cuda_graph_mode = "physics"
         return None
+
+    def _recover_from_capture(self, stream: torch.cuda.Stream) -> None:
+        """Leave torch as it was before a capture that failed part-way: the stream it ran on (torch does not
+        restore it when ending the capture raises) and the CUDA generator, whose state stays marked as
+        capturing (every later random op would fail with "Offset increment outside graph capture"); the
+        generator keeps its seed and offset, so the random stream goes on where it was."""
+        with contextlib.suppress(Exception):
+            torch.cuda.synchronize(self.device)
+        torch.cuda.set_stream(stream)
+        index = self.device.index if self.device.index is not None else torch.cuda.current_device()
+        gen = torch.cuda.default_generators[index]
+        gen.graphsafe_set_state(gen.clone_state())
 
     def _step_impl(self) -> None:
         with self._part("actions"):

@@ -22,6 +22,7 @@ import warp as wp
 from deltaloco.maps import kernels as K
 from deltaloco.maps.elevation import ElevationMapSampler
 from deltaloco.maps.noise import MapNoise
+from deltaloco.warp_streams import warp_stream
 
 
 class FusedMapSampler:
@@ -116,9 +117,7 @@ class FusedMapSampler:
         pos, quat = self._wp(base_pos), self._wp(base_quat)
         offsets = self._wp(self._offsets)
         noisy_h = self._wp(self._noisy_heights)
-        stream = None
-        if self.wp_device.is_cuda:
-            stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+        stream = warp_stream(self.device)
         wp.launch(
             K.sample_maps_kernel,
             dim=(n, hw),

@@ -209,22 +209,26 @@ class DeformableAttentionLayer(nn.Module):
         return self._update(query, context), attn
 
     def attend_fused(self, query: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`attend` in fewer kernels, with the same products and sums (so the same FLOPs): keys and
-        values of every head in one batched product that adds the bias, the RMS norm as one op, scores
-        and context as products batched over (head, sample) on head-major tensors, so that neither the
-        keys nor the values are copied into another layout."""
+        """:meth:`attend` in fewer kernels, with the same products and sums: keys and values of every head
+        in one batched product that adds the bias (a large matrix product), the RMS norm as one op, and the
+        scores and the context as broadcast multiply-sums over the head dim / the K points. Those two are
+        ``(N_h B)`` products of ``K x e`` by ``e`` (e = 16, K = 8): as batched matrix products they ran
+        as tens of thousands of tiny GEMMs, the largest share of the encoder's GPU time; as elementwise
+        work they are memory-bound and cheap. The FLOPs are the same (:func:`deltaloco.flops.count_flops`
+        counts the architecture on the reference path; the profiler's matrix-product count sees fewer
+        here)."""
         b, h, k, d = tokens.shape
         e = self.head_dim
         weight = torch.cat((self.w_k, self.w_v), dim=-1)  # (N_h, D, 2e)
         bias = torch.cat((self.b_k, self.b_v), dim=-1)  # (N_h, 1, 2e)
         per_head = tokens.transpose(0, 1).reshape(h, b * k, d)
-        keys, values = torch.baddbmm(bias, per_head, weight).view(h * b, k, 2 * e).split(e, dim=-1)
+        keys, values = torch.baddbmm(bias, per_head, weight).view(h, b, k, 2 * e).split(e, dim=-1)
         values = F.rms_norm(values, (e,), eps=RMS_EPS)
-        q = query.view(b, h, e).transpose(0, 1).reshape(h * b, e, 1)
-        logits = torch.bmm(keys, q).view(h, b, k) / math.sqrt(e)
+        q = query.view(b, h, e).transpose(0, 1).unsqueeze(2)  # (N_h, B, 1, e)
+        logits = (keys * q).sum(-1) / math.sqrt(e)  # (N_h, B, K)
         attn = torch.softmax(logits, dim=-1)
-        context = torch.bmm(attn.view(h * b, 1, k), values).view(h, b, e).transpose(0, 1).reshape(b, -1)
-        return self._update(query, context), attn.transpose(0, 1)
+        context = (attn.unsqueeze(-1) * values).sum(2)  # (N_h, B, e)
+        return self._update(query, context.transpose(0, 1).reshape(b, -1)), attn.transpose(0, 1)
 
     def _update(self, query: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
         """Output projection, residual + LN, FFN, residual + LN: the next query ``(B, D)``."""

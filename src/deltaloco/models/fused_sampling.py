@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import torch
 
+from deltaloco.warp_streams import warp_stream
+
 LAYOUTS = ("channels_first", "channels_last")
 """Map layouts :func:`fused_patch_inputs` reads: ``(B, C, H, W)`` or ``(B, H, W, C)``."""
 
@@ -108,7 +110,6 @@ def _launch(kernel: int, hwc, centres, offsets, length_x, length_y, relative, di
 
 
 _DEVICES: dict = {}
-_STREAMS: dict = {}
 
 
 def _warp_device(device: torch.device):
@@ -120,13 +121,7 @@ def _warp_device(device: torch.device):
         wp.init()
         _DEVICES[key] = wp.device_from_torch(device)
     wp_device = _DEVICES[key]
-    if device.type != "cuda":
-        return wp_device, None
-    torch_stream = torch.cuda.current_stream(device)
-    skey = (key, torch_stream.cuda_stream)
-    if skey not in _STREAMS:
-        _STREAMS[skey] = wp.stream_from_torch(torch_stream)
-    return wp_device, _STREAMS[skey]
+    return wp_device, warp_stream(device)
 
 
 def _outputs(

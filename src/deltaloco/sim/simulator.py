@@ -13,6 +13,7 @@ import warp as wp
 from deltaloco.sim import kernels as K
 from deltaloco.sim.robot import NUM_FEET, NUM_JOINTS, RobotSpec
 from deltaloco.sim.scene import SceneIndex, build_scene
+from deltaloco.warp_streams import warp_stream
 
 OVERFLOW_LOGS = {
     "Sim/overflow_constraints": mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ,
@@ -367,7 +368,7 @@ class QuadrupedSim:
         if not self.device.is_cuda:
             yield
             return
-        stream = wp.stream_from_torch(torch.cuda.current_stream(self.torch_device))
+        stream = warp_stream(self.torch_device)
         wp.capture_begin(device=self.device, stream=stream, external=True, capture_mode=wp.CaptureMode.GLOBAL)
         self._capture_stream = stream
         try:
@@ -386,11 +387,10 @@ class QuadrupedSim:
             with wp.ScopedStream(self._capture_stream, sync_enter=False, sync_exit=False):
                 yield
             return
-        torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.torch_device))
-        warp_stream = self.device.stream
-        warp_stream.wait_stream(torch_stream)
+        torch_stream, own = warp_stream(self.torch_device), self.device.stream
+        own.wait_stream(torch_stream)
         yield
-        torch_stream.wait_stream(warp_stream)
+        torch_stream.wait_stream(own)
 
     # ----------------------------------------------------------------- resets
     def _set_mask(self, mask: torch.Tensor) -> None:
