@@ -387,12 +387,29 @@ def test_failed_step_capture_falls_back_to_the_physics_graph(env, monkeypatch, c
     monkeypatch.setattr(torch.cuda, "CUDAGraph", lambda: object())
     monkeypatch.setattr(torch.cuda, "graph_pool_handle", lambda: None)
     monkeypatch.setattr(torch.cuda, "synchronize", lambda device=None: None)
+    # after each failed attempt torch's stream and CUDA generator are put back (a failed capture leaves the
+    # generator marked as capturing: every later random op would fail)
+    restored = []
+
+    class Generator:
+        def clone_state(self):
+            return "fresh state"
+
+        def graphsafe_set_state(self, state):
+            restored.append(("generator", state))
+
+    monkeypatch.setattr(torch.cuda, "current_stream", lambda device=None: "stream before")
+    monkeypatch.setattr(torch.cuda, "set_stream", lambda stream: restored.append(("stream", stream)))
+    monkeypatch.setattr(torch.cuda, "current_device", lambda: 0)
+    monkeypatch.setattr(torch.cuda, "default_generators", (Generator(),), raising=False)
     graph, mode = env.sim.graph, env.cuda_graph_mode
     env.sim.graph, env.cuda_graph_mode = None, "step"
+    env._steps_taken = max(env._steps_taken, env.cuda_graph_warmup)  # past the eager warm-up steps
     try:
         with caplog.at_level("WARNING", logger="deltaloco.envs.locomotion_env"):
             env.step(torch.zeros(2, 12))
         assert attempts == [True, False]
+        assert restored == [("stream", "stream before"), ("generator", "fresh state")] * 2
         assert env.cuda_graph_mode == "physics" and env.sim.graph is not None
         assert env.sim.solver.mjw_model.opt.graph_conditional is True
         assert "falling back to 'physics'" in caplog.text and "stream is capturing" in env.graph_fallback
