@@ -7,8 +7,8 @@ front end to
     python -m deltaloco.train -m +sweep=<name> ['seed=range(0,N)'] [overrides...]
 
 which it runs as a subprocess (so launching here and typing that command are the same thing).
-``--dry-run`` expands the sweep with Hydra's own machinery (compose, override parser, the basic
-sweeper's cartesian product) and prints one line per job: its overrides, its run directory and
+``--dry-run`` expands the sweep as Hydra's basic sweeper does (compose, Hydra's public override parser,
+the cartesian product of the discrete sweeps in order of first appearance) and prints one line per job: its overrides, its run directory and
 whether it is ``done`` (finished: will be skipped), ``partial`` (cut off: will resume from its latest
 checkpoint), ``new`` or ``conflict`` (the directory holds something the sweep must not touch; the
 line says what). Details: docs/sweeps.md.
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import itertools
 import shlex
 import subprocess
 import sys
@@ -28,13 +29,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import Override
 from omegaconf import DictConfig, open_dict, read_write
 
 from deltaloco.config import conf_dir
 from deltaloco.rl.plan import RunConflict, plan_run
 
 SWEEP_GROUP = "sweep"
-BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+BASIC_SWEEPER = "BasicSweeper"
+"""Class name of Hydra's default sweeper (``hydra/sweeper: basic``), the only one :func:`expand` imitates."""
 STATES = {"new": "new", "restart": "new", "resume": "partial", "skip": "done"}
 """``RunPlan.action`` -> the state a dry run prints."""
 
@@ -99,12 +102,27 @@ def _compose(overrides: Sequence[str]) -> DictConfig:
     return compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
 
 
+def _product(overrides: Sequence[Override]) -> list[list[str]]:
+    """The jobs of Hydra's basic sweeper for these overrides: one ``key=value`` list per element of the
+    cartesian product of the keys' value lists, keys in order of first appearance (a later override of a
+    key replaces its values), the last key varying fastest. Only discrete sweeps (``a,b``, ``range``,
+    ``choice``) expand, as in the basic sweeper."""
+    values: dict[str, list[str]] = {}
+    for o in overrides:
+        key = o.get_key_element()
+        if not o.is_sweep_override():
+            values[key] = [f"{key}={o.get_value_element_as_str()}"]
+        elif o.is_discrete_sweep():
+            values[key] = [f"{key}={v}" for v in o.sweep_string_iterator()]
+        else:
+            raise ValueError(f"{o.input_line}: the basic sweeper expands discrete sweeps only (a,b / range)")
+    return [list(job) for job in itertools.product(*values.values())]
+
+
 def _expand(arguments: Sequence[str]) -> tuple[list[list[str]], list[str]]:
     """Inside :func:`_hydra`: (job override lists, hydra overrides) as Hydra's multirun would make them:
-    the sweeper's ``params`` (``key=value`` each) then the task overrides, expanded by the basic
-    sweeper's own ``split_arguments``; ``hydra.*`` overrides configure the sweep, not the jobs' keys."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-
+    the sweeper's ``params`` (``key=value`` each) then the task overrides, expanded by :func:`_product`;
+    ``hydra.*`` overrides configure the sweep, not the jobs' keys."""
     parser = OverridesParser.create()
     parsed = parser.parse_overrides(list(arguments))
     hydra_args = [o.input_line for o in parsed if o.is_hydra_override()]
@@ -112,12 +130,11 @@ def _expand(arguments: Sequence[str]) -> tuple[list[list[str]], list[str]]:
     # The sweep-level config is composed from the non-sweeping overrides, as Hydra's multirun does.
     fixed = [o.input_line for o in parsed if not o.is_hydra_override() and not o.is_sweep_override()]
     base = _compose([*fixed, *hydra_args])
-    target = base.hydra.sweeper.get("_target_")
-    if target != BASIC_SWEEPER:
+    target = str(base.hydra.sweeper.get("_target_"))
+    if target.rsplit(".", 1)[-1] != BASIC_SWEEPER:
         raise ValueError(f"only Hydra's basic sweeper can be expanded here, the sweep uses {target}")
     params = [f"{k}={v}" for k, v in (base.hydra.sweeper.get("params") or {}).items()]
-    batches = BasicSweeper.split_arguments(parser.parse_overrides([*params, *task_args]), None)
-    return [list(job) for batch in batches for job in batch], hydra_args  # type: ignore[misc]
+    return _product(parser.parse_overrides([*params, *task_args])), hydra_args
 
 
 def expand(name: str, *, seeds: int | None = None, overrides: Sequence[str] = ()) -> list[list[str]]:
