@@ -15,10 +15,10 @@ import pytest
 import torch
 
 TOOLS = {
-    "deltaloco.evaluate": lambda missing: [missing],
-    "deltaloco.export": lambda missing: [missing],
-    "deltaloco.play": lambda missing: [missing],
-    "deltaloco.tables": lambda missing: ["--runs", missing],
+    "deltaloco.evaluate": lambda missing: [f"run={missing}"],
+    "deltaloco.export": lambda missing: [f"run={missing}"],
+    "deltaloco.play": lambda missing: [f"run={missing}"],
+    "deltaloco.tables": lambda missing: [f"runs={missing}"],
     "deltaloco.analysis.episodes": lambda missing: [missing],
     "deltaloco.analysis.gradients": lambda missing: [missing],
     "deltaloco.analysis.compare": lambda missing: [missing, "--out", missing + "-compare"],
@@ -54,9 +54,9 @@ def test_gpu_profiler_on_a_cpu_says_it_needs_cuda():
 
 # The tools that load a checkpoint (tables and compare read no checkpoint).
 LOADERS = {
-    "deltaloco.evaluate": lambda run, out: [run, "--out", out],
-    "deltaloco.export": lambda run, out: [run, "--out", out],
-    "deltaloco.play": lambda run, out: [run, "--out", out],
+    "deltaloco.evaluate": lambda run, out: [f"run={run}", f"out={out}"],
+    "deltaloco.export": lambda run, out: [f"run={run}", f"out={out}"],
+    "deltaloco.play": lambda run, out: [f"run={run}", f"out={out}"],
     "deltaloco.analysis.episodes": lambda run, out: [run, "--out", out],
     "deltaloco.analysis.gradients": lambda run, out: [run, "--out", out],
     "deltaloco.analysis.run_summary": lambda run, out: [run, "--out", out],

@@ -18,12 +18,12 @@ def _snapshot(folder):
 def test_only_published_runs_make_published_output(tmp_path):
     published = results_dir() / "tables"
     assert is_published(published) and not is_published(tmp_path)
-    check_published_inputs(published, [("--runs", results_dir() / "runs")])  # the published tables
-    check_published_inputs(tmp_path / "out", [("--runs", tmp_path / "runs")])  # anything outside results/
+    check_published_inputs(published, [("runs", results_dir() / "runs")])  # the published tables
+    check_published_inputs(tmp_path / "out", [("runs", tmp_path / "runs")])  # anything outside results/
     with pytest.raises(
-        UsageError, match=r"--out .*tables is in the repository's published results/, but --runs"
+        UsageError, match=r"out=.*tables is in the repository's published results/, but runs="
     ):
-        check_published_inputs(published, [("--runs", tmp_path / "runs")])
+        check_published_inputs(published, [("runs", tmp_path / "runs")])
 
 
 def test_a_published_gpu_benchmark_is_never_replaced_by_cpu_rows(tmp_path):

@@ -191,7 +191,7 @@ def test_two_iteration_training(tmp_path, encoder, capsys):
     out = capsys.readouterr().out
     assert "Actor Model:" not in out and "Module " not in out  # rsl-rl's model printout, warp's loads
     assert f"finished: {run_dir}: finished, 2 iterations, checkpoints/model_1.pt" in out
-    assert f"python -m deltaloco.evaluate {run_dir}" in out.splitlines()[-3]  # the last lines: what next
+    assert f"python -m deltaloco.evaluate run={run_dir}" in out.splitlines()[-3]  # the last lines: what next
     assert run_dir.name == f"{encoder}-26x16-standard-s0"
     _check_metrics(run_dir, 2)
     assert sorted(p.name for p in (run_dir / "checkpoints").glob("*.pt")) == ["model_0.pt", "model_1.pt"]

@@ -28,9 +28,19 @@ def conf_dir() -> Path:
 
 
 def load_eval_config(overrides: Sequence[str] = ()) -> DictConfig:
-    """``conf/evaluate/default.yaml`` with ``key=value`` dot-list overrides (a new config; nothing mutated)."""
-    base = OmegaConf.load(conf_dir() / "evaluate" / "default.yaml")
-    return OmegaConf.merge(base, OmegaConf.from_dotlist(list(overrides)))  # type: ignore[return-value]
+    """The evaluation protocol: the ``evaluate`` node of ``conf/evaluate.yaml`` (``conf/evaluate/default.yaml``
+    through its defaults list), composed by Hydra with overrides of that node (``layouts=training``,
+    ``suites.attention.field_start=0.5``; ``+``/``~`` prefixes as Hydra's)."""
+    from hydra.errors import HydraException
+
+    lines = []
+    for o in overrides:
+        key = o.lstrip("+~")
+        lines.append(f"{o[: len(o) - len(key)]}evaluate.{key}")
+    try:
+        return compose(lines, config_name="evaluate").evaluate
+    except HydraException as err:
+        raise UsageError(" ".join(str(err).split())) from None
 
 
 def rsl_rl_config(cfg: DictConfig) -> dict[str, Any]:

@@ -1,21 +1,23 @@
-"""``python -m deltaloco.evaluate <run dir | checkpoint>``: the paper's evaluations of one checkpoint.
+"""``python -m deltaloco.evaluate run=<run dir | checkpoint>``: the paper's evaluations of one checkpoint.
 
-Writes ``<run>/evals/<UTC stamp>-<checkpoint iteration>.csv`` (schema: docs/tables.md) and a ``.json``
-beside it (seeds, counts, layouts, commit, card, notes), part by part: each finished (suite, eval seed)
-goes into ``<stem>.csv.partial`` at once, the same command resumes an interrupted evaluation, and a
-finished file is never overwritten (:mod:`deltaloco.evaluation.output`). ``--quick`` is a one-seed check
-into ``<run>/evals/quick/``. ``figures`` draws the attention figure and the terrain gallery. See
-docs/evaluation.md.
+Overrides are Hydra's, of ``conf/evaluate.yaml`` (``deltaloco.cli``): the command's own keys (``suites``,
+``episodes``, ``seeds``, ``quick`` ...), the protocol under ``evaluate.*`` (``conf/evaluate/default.yaml``)
+and the run's stored config under ``set.*``. Writes ``<run>/evals/<UTC stamp>-<checkpoint iteration>.csv``
+(schema: docs/tables.md) and a ``.json`` beside it (seeds, counts, layouts, commit, card, notes), part by
+part: each finished (suite, eval seed) goes into ``<stem>.csv.partial`` at once, the same command resumes
+an interrupted evaluation, and a finished file is never overwritten (:mod:`deltaloco.evaluation.output`).
+``quick=true`` is a one-seed check into ``<run>/evals/quick/``. ``figures`` draws the attention figure
+and the terrain gallery (``conf/evaluate_figures.yaml``). See docs/evaluation.md.
 
-    python -m deltaloco.evaluate runs/delta-26x16-standard-s0
-    python -m deltaloco.evaluate runs/x --quick --device cpu
-    python -m deltaloco.evaluate runs/x/checkpoints/model_29999.pt --suites training --episodes 4 --seeds 0 1
-    python -m deltaloco.evaluate figures runs/delta-41x25-fine-s0 --out results/figures
+    python -m deltaloco.evaluate run=runs/delta-26x16-standard-s0
+    python -m deltaloco.evaluate run=runs/x quick=true device=cpu
+    python -m deltaloco.evaluate run=runs/x/checkpoints/model_29999.pt suites=[training] episodes=4 seeds=[0,1]
+    python -m deltaloco.evaluate run=runs/x evaluate.layouts=training set.env.episode_length_s=2.0
+    python -m deltaloco.evaluate figures run=runs/delta-41x25-fine-s0 out=results/figures
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from collections.abc import Sequence
@@ -24,7 +26,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.config import load_eval_config, resolve_device
+from deltaloco.cli import run_overrides, run_tool
+from deltaloco.config import UsageError, load_eval_config, resolve_device
 from deltaloco.evaluation.output import EVAL_COLUMNS, EvalOutput, new_output_path, write_rows
 from deltaloco.rundir import load_run_config, read_checkpoint
 
@@ -168,105 +171,64 @@ def _parts(ctx: Any, names: Sequence[str]) -> int:
     return len(names) * len(ctx.seeds)
 
 
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--device", default=None, help="cpu | cuda[:k] | auto (default: conf/evaluate)")
-    p.add_argument(
-        "--iteration", type=int, default=None, help="checkpoint iteration of a run dir (default: latest)"
-    )
-    p.add_argument(
-        "--set",
-        dest="run_overrides",
-        nargs="*",
-        default=[],
-        metavar="KEY=VALUE",
-        help="overrides of the run's config for the evaluation, e.g. env.episode_length_s=1.0",
-    )
-    p.add_argument(
-        "--eval-set",
-        dest="eval_overrides",
-        nargs="*",
-        default=[],
-        metavar="KEY=VALUE",
-        help="overrides of conf/evaluate/default.yaml, e.g. suites.attention.field_start=0.5",
+PROG = "python -m deltaloco.evaluate"
+
+
+def eval_overrides(argv: Sequence[str]) -> list[str]:
+    """The overrides of the ``evaluate`` node (the protocol) among command-line ``argv``, relative to it."""
+    out = []
+    for o in argv:
+        key = o.split("=", 1)[0].lstrip("+~")
+        if key.startswith("evaluate."):
+            out.append(o.replace("evaluate.", "", 1))
+    return out
+
+
+def _evaluate(cfg: DictConfig, argv: Sequence[str]) -> None:
+    evaluate(
+        cfg.run,
+        suites=None if cfg.suites is None else [str(s) for s in cfg.suites],
+        episodes=cfg.episodes,
+        seeds=None if cfg.seeds is None else [int(s) for s in cfg.seeds],
+        max_envs=cfg.max_envs,
+        device=cfg.device,
+        out=cfg.out,
+        iteration=cfg.iteration,
+        run_overrides=run_overrides(cfg.set),
+        eval_overrides=eval_overrides(argv),
+        quick=bool(cfg.quick),
+        resume=bool(cfg.resume),
     )
 
 
-def _eval_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m deltaloco.evaluate", description=__doc__.split("\n\n")[0])
-    p.add_argument("target", help="run directory (latest checkpoint) or checkpoints/model_<it>.pt")
-    p.add_argument("--suites", nargs="+", default=None, help="training fine courses attention (default: all)")
-    p.add_argument("--episodes", type=int, default=None, help="episodes per item and seed (paper: 200)")
-    p.add_argument("--seeds", type=int, nargs="+", default=None, help="evaluation seeds (paper: 0 1 2 3 4)")
-    p.add_argument("--max-envs", type=int, default=None, help="parallel envs per batch")
-    p.add_argument(
-        "--out", default=None, help="output folder (default: <run>/evals, --quick: <run>/evals/quick)"
-    )
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="a quick check: conf/evaluate quick block (1 seed x 8 episodes, 1 layout), into <run>/evals/quick",
-    )
-    p.add_argument(
-        "--no-resume",
-        dest="resume",
-        action="store_false",
-        help="start a new evaluation even if an unfinished one with the same settings is in the output folder",
-    )
-    _common(p)
-    return p
+def _figures(cfg: DictConfig, argv: Sequence[str]) -> None:
+    from deltaloco.evaluation.figures import FIGURES, make_figures
 
-
-def _figures_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m deltaloco.evaluate figures", description="attention figure and terrain gallery (PNG)"
+    only = [str(o) for o in cfg.only]
+    bad = [o for o in only if o not in FIGURES]
+    if bad or not only:
+        raise UsageError(f"only={only}: unknown figure(s) {bad}; valid: {list(FIGURES)}")
+    paths = make_figures(
+        cfg.run,
+        only=only,
+        out=cfg.out,
+        device=cfg.device,
+        iteration=cfg.iteration,
+        run_overrides=run_overrides(cfg.set),
+        eval_overrides=eval_overrides(argv),
     )
-    p.add_argument("target", nargs="?", default=None, help="run dir or checkpoint (gallery alone: optional)")
-    p.add_argument("--only", nargs="+", choices=["attention", "gallery"], default=["attention", "gallery"])
-    p.add_argument("--out", default=None, help="output folder (default: results/figures)")
-    _common(p)
-    return p
+    for p in paths:
+        print(f"[evaluate] wrote {p}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m deltaloco.evaluate run=... [key=value ...]`` (conf/evaluate.yaml) or
+    ``python -m deltaloco.evaluate figures [run=...] [key=value ...]`` (conf/evaluate_figures.yaml)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        if argv[:1] == ["figures"]:
-            from deltaloco.evaluation.figures import make_figures
-
-            a = _figures_parser().parse_args(argv[1:])
-            paths = make_figures(
-                a.target,
-                only=a.only,
-                out=a.out,
-                device=a.device,
-                iteration=a.iteration,
-                run_overrides=a.run_overrides,
-                eval_overrides=a.eval_overrides,
-            )
-            for p in paths:
-                print(f"[evaluate] wrote {p}")
-            return 0
-        a = _eval_parser().parse_args(argv)
-        evaluate(
-            a.target,
-            suites=a.suites,
-            episodes=a.episodes,
-            seeds=a.seeds,
-            max_envs=a.max_envs,
-            device=a.device,
-            out=a.out,
-            iteration=a.iteration,
-            run_overrides=a.run_overrides,
-            eval_overrides=a.eval_overrides,
-            quick=a.quick,
-            resume=a.resume,
-        )
-        return 0
-    except (FileNotFoundError, ValueError) as e:
-        print(f"python -m deltaloco.evaluate: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    if argv[:1] == ["figures"]:
+        rest = argv[1:]
+        return run_tool(f"{PROG} figures", "evaluate_figures", lambda c: _figures(c, rest), rest, doc=__doc__)
+    return run_tool(PROG, "evaluate", lambda c: _evaluate(c, argv), argv, doc=__doc__)
 
 
 if __name__ == "__main__":

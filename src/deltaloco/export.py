@@ -1,20 +1,20 @@
-"""``python -m deltaloco.export <run dir | checkpoint> [--out DIR] [--opset N] [--force | --stamp] [--latency]``
+"""``python -m deltaloco.export run=<run dir | checkpoint> [out=DIR] [opset=N] [force=true | stamp=true] [latency=true]``
 
 Exports the deterministic actor of a training run (terrain encoder, obs normaliser and map normalisation
 inside) as ``policy.onnx`` and ``policy.pt`` (TorchScript) with two raw inputs, ``proprio (B, 48)`` and
 ``elevation_map (B, H, W, 3)``, output ``actions (B, 12)`` (action means), dynamic batch axis, and
 ``policy.json`` (names, shapes, dtypes, joint order, ``q_des = q_nom + action_scale * a``, control rate,
 encoder, map, source checkpoint and commit). Both files are checked against the PyTorch actor
-(max abs error < 1e-5 on random realistic observations) before anything is written. ``--latency``
+(max abs error < 1e-5 on random realistic observations) before anything is written. ``latency=true``
 reports batch-1 CPU latency (median / p99) of both and writes ``latency.json``. See docs/export.md.
 """
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import shutil
+import sys
 import tempfile
 import time
 from collections.abc import Mapping, Sequence
@@ -24,7 +24,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.config import ENCODER_DISPLAY_KEYS, ENCODER_EXECUTION_KEYS
+from deltaloco.cli import run_tool
+from deltaloco.config import ENCODER_DISPLAY_KEYS, ENCODER_EXECUTION_KEYS, UsageError
 from deltaloco.deploy.onnx_export import DEFAULT_OPSET, INPUT_NAMES, OUTPUT_NAMES, export_onnx
 from deltaloco.deploy.parity import DEFAULT_TOLERANCE, ParityReport, check_parity
 from deltaloco.deploy.policy import DeployablePolicy
@@ -165,7 +166,7 @@ def _target_dir(out: Path, *, force: bool, stamp: bool) -> Path:
     if force:
         return out
     raise FileExistsError(
-        f"{out} already holds an export; pass --force to overwrite it or --stamp to write a new "
+        f"{out} already holds an export; pass force=true to overwrite it or stamp=true to write a new "
         f"time-stamped folder beside it"
     )
 
@@ -254,34 +255,23 @@ def _print_latency(result: Mapping[str, Any]) -> None:
         )
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m deltaloco.export", description=__doc__.split("\n\n")[1])
-    ap.add_argument("source", help="run directory (latest checkpoint) or a checkpoints/model_<it>.pt file")
-    ap.add_argument("--out", default=None, help="output folder (default <run dir>/export)")
-    ap.add_argument("--opset", type=int, default=DEFAULT_OPSET, help="ONNX opset, 16..20 (default 17)")
-    group = ap.add_mutually_exclusive_group()
-    group.add_argument("--force", action="store_true", help="overwrite an existing export")
-    group.add_argument("--stamp", action="store_true", help="if the folder exists, write <out>-<stamp>/")
-    ap.add_argument("--latency", action="store_true", help="also time batch-1 CPU inference (benchmark)")
-    ap.add_argument("--runs", type=int, default=1000, help="timed inferences per backend (--latency)")
-    ap.add_argument("--warmup", type=int, default=50, help="untimed inferences first (--latency)")
-    ap.add_argument("--threads", type=int, default=1, help="CPU threads per backend (--latency)")
-    args = ap.parse_args(list(argv) if argv is not None else None)
+PROG = "python -m deltaloco.export"
 
-    try:
-        run, ckpt = RunDir.locate(args.source)
-    except (FileNotFoundError, ValueError) as err:
-        ap.exit(2, f"{ap.prog}: error: {err}\n")
-    out = Path(args.out) if args.out else run.path / "export"
+
+def _export(cfg: DictConfig) -> None:
+    if cfg.force and cfg.stamp:
+        raise UsageError("force=true and stamp=true exclude each other; give one")
+    run, ckpt = RunDir.locate(cfg.run)
+    out = Path(cfg.out) if cfg.out else run.path / "export"
     existing = out.exists() and all((out / f).is_file() for f in FILES)
-    if args.latency and existing and not (args.force or args.stamp):
+    if cfg.latency and existing and not (cfg.force or cfg.stamp):
         print(f"[deltaloco.export] {out} already holds an export; timing it as it is (not re-exported)")
         export_dir = out
     else:
         try:
-            result = export_policy(args.source, out=out, opset=args.opset, force=args.force, stamp=args.stamp)
-        except (FileExistsError, ValueError) as err:
-            ap.exit(2, f"{ap.prog}: error: {err}\n")
+            result = export_policy(cfg.run, out=out, opset=int(cfg.opset), force=cfg.force, stamp=cfg.stamp)
+        except FileExistsError as err:
+            raise UsageError(str(err)) from None
         export_dir = result.out_dir
         print(f"[deltaloco.export] {ckpt.path} -> {export_dir}")
         for name in FILES:
@@ -289,9 +279,20 @@ def main(argv: Sequence[str] | None = None) -> None:
         print("parity with the PyTorch actor (random realistic observations):")
         for line in result.parity.lines():
             print(f"  {line}")
-    if args.latency:
-        _print_latency(run_latency(export_dir, runs=args.runs, warmup=args.warmup, threads=args.threads))
+    if cfg.latency:
+        timing = run_latency(
+            export_dir,
+            runs=int(cfg.latency_runs),
+            warmup=int(cfg.latency_warmup),
+            threads=int(cfg.latency_threads),
+        )
+        _print_latency(timing)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m deltaloco.export run=... [key=value ...]`` (conf/export.yaml)."""
+    return run_tool(PROG, "export", _export, argv, doc=__doc__)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

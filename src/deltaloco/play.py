@@ -1,17 +1,17 @@
-"""``python -m deltaloco.play <run dir | checkpoint> [overrides] [--type T --stage S | --course C] [--seconds S]``
+"""``python -m deltaloco.play run=<run dir | checkpoint> [type=T stage=S | course=C] [seconds=S] [set.<key>=<value>]``
 
-Runs the trained actor deterministically in ``--num-envs`` envs held on one tile of the training grid
+Runs the trained actor deterministically in ``num_envs`` envs held on one tile of the training grid
 (terrain type + stage) or on one of the mixed evaluation courses, and writes an H.264 MP4 and a PNG
 contact sheet of the rollout, rendered headless (matplotlib, no display, no GL; CPU or GPU machine).
-Hydra-style overrides (``key=value``, or ``terrain=fine`` to swap a group) apply to the run's stored
-config for the env only; the policy always uses the stored config. Commands follow ``env.eval_commands``
-(v_x = 1 m/s, omega_z ~ U(-0.5, 0.5) rad/s by default; ``env.eval_commands.ang_vel_z=[0.0,0.0]`` walks
-straight). See docs/export.md.
+Overrides are Hydra's, of ``conf/play.yaml``; ``set.<key>=<value>`` (``set.terrain=fine`` swaps a group)
+applies to the run's stored config for the env only; the policy always uses the stored config. Commands
+follow ``env.eval_commands`` (v_x = 1 m/s, omega_z ~ U(-0.5, 0.5) rad/s by default;
+``set.env.eval_commands.ang_vel_z=[0.0,0.0]`` walks straight). See docs/export.md.
 """
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from deltaloco.cli import run_overrides, run_tool
 from deltaloco.deploy.policy import DeployablePolicy
 from deltaloco.rundir import load_policy
 
@@ -73,7 +74,7 @@ def _terrain_and_tile(cfg: DictConfig, *, terrain_type: str | None, stage: int |
 
     if course is not None:
         if terrain_type is not None or stage is not None:
-            raise ValueError("give either --course or --type/--stage, not both")
+            raise ValueError("give either course=... or type=.../stage=..., not both")
         terrain = build_courses(cfg.terrain, seed=int(cfg.seed))
         return terrain, terrain.tile_index(course, 0), course
     terrain = build_training_grid(cfg.terrain, seed=int(cfg.seed))
@@ -122,7 +123,7 @@ def play(
     cfg = apply_overrides(source.cfg, overrides)
     if OmegaConf.to_container(cfg.map) != OmegaConf.to_container(source.cfg.map):
         raise ValueError(
-            "the elevation map is the policy's input and is fixed by the checkpoint; drop map.* overrides"
+            "the elevation map is the policy's input and is fixed by the checkpoint; drop the set.map.* overrides"
         )
     terrain, tile, label = _terrain_and_tile(cfg, terrain_type=terrain_type, stage=stage, course=course)
     limit = float(terrain.tiles.time_limit[tile])
@@ -215,46 +216,34 @@ def _overlay(actor, x: torch.Tensor) -> tuple[np.ndarray | None, np.ndarray | No
     return None, None
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m deltaloco.play", description=__doc__.split("\n\n")[1])
-    ap.add_argument("source", help="run directory (latest checkpoint) or a checkpoints/model_<it>.pt file")
-    ap.add_argument("overrides", nargs="*", help="key=value config overrides for the env, e.g. terrain=fine")
-    ap.add_argument(
-        "--type", dest="terrain_type", default=None, help="training terrain type (default: first)"
+PROG = "python -m deltaloco.play"
+
+
+def _play(cfg: DictConfig) -> None:
+    result = play(
+        cfg.run,
+        overrides=run_overrides(cfg.set),
+        terrain_type=cfg.type,
+        stage=cfg.stage,
+        course=cfg.course,
+        seconds=float(cfg.seconds),
+        fps=int(cfg.fps),
+        num_envs=int(cfg.num_envs),
+        out=cfg.out,
+        overlay=bool(cfg.overlay),
+        clean_obs=bool(cfg.clean_obs),
+        width=int(cfg.width),
+        verbose=bool(cfg.verbose),
     )
-    ap.add_argument("--stage", type=int, default=None, help="stage of the tile (default: the grid's highest)")
-    ap.add_argument("--course", default=None, help="an evaluation course instead, e.g. course_1")
-    ap.add_argument("--seconds", type=float, default=8.0, help="length of the video [s]")
-    ap.add_argument("--fps", type=int, default=50, help=f"frames per second, one of {list(VALID_FPS)}")
-    ap.add_argument("--num-envs", type=int, default=1, help=f"envs to run and draw, 1..{MAX_ENVS}")
-    ap.add_argument("--out", default=None, help="output folder (default <run dir>/videos)")
-    ap.add_argument("--overlay", action="store_true", help="draw the encoder's sampling points / attention")
-    ap.add_argument("--clean-obs", action="store_true", help="feed the noise-free (critic) observation")
-    ap.add_argument("--width", type=int, default=960, help="frame width [px]")
-    ap.add_argument("--verbose", action="store_true", help="also print warp's module-load lines")
-    args = ap.parse_args(list(argv) if argv is not None else None)
-    try:
-        result = play(
-            args.source,
-            overrides=args.overrides,
-            terrain_type=args.terrain_type,
-            stage=args.stage,
-            course=args.course,
-            seconds=args.seconds,
-            fps=args.fps,
-            num_envs=args.num_envs,
-            out=args.out,
-            overlay=args.overlay,
-            clean_obs=args.clean_obs,
-            width=args.width,
-            verbose=args.verbose,
-        )
-    except (ValueError, FileNotFoundError) as err:
-        ap.exit(2, f"{ap.prog}: error: {err}\n")
     print(f"[deltaloco.play] {result.frames} frames at {result.fps} fps -> {result.video}")
     print(f"[deltaloco.play] contact sheet -> {result.sheet}")
     print(f"[deltaloco.play] resets per env {result.resets}, forward travel [m] {result.forward_travel}")
 
 
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m deltaloco.play run=... [key=value ...]`` (conf/play.yaml)."""
+    return run_tool(PROG, "play", _play, argv, doc=__doc__)
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

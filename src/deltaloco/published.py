@@ -5,7 +5,7 @@ Commands that can write there (``deltaloco.tables``, ``deltaloco.bench encoders`
 default, and refuse when asked to unless the result stays true to what is published:
 
 - :func:`check_published_inputs`: output built from runs (the tables) goes into ``results/`` only from
-  runs that are themselves published under ``results/`` (e.g. ``--runs results/runs --out results/tables``);
+  runs that are themselves published under ``results/`` (e.g. ``runs=results/runs out=results/tables``);
 - :func:`check_published_rows`: a benchmark file under ``results/`` is never rewritten with rows measured
   on another kind of device (a GPU row is never replaced by a CPU one).
 """
@@ -35,7 +35,7 @@ def check_published_inputs(out: str | Path, inputs: Sequence[tuple[str, str | Pa
 
     Args:
         out: the output folder.
-        inputs: ``(option, path)`` of every input, e.g. ``[("--runs", "runs/main")]``.
+        inputs: ``(key, path)`` of every input, e.g. ``[("runs", "runs/main")]``.
 
     Raises:
         UsageError: ``out`` is under ``results/`` and an input is not.
@@ -45,9 +45,9 @@ def check_published_inputs(out: str | Path, inputs: Sequence[tuple[str, str | Pa
     for option, path in inputs:
         if not is_published(path):
             raise UsageError(
-                f"--out {out} is in the repository's published results/, but {option} {path} is not: "
-                "published output is built from published runs only. Write it elsewhere (leave --out "
-                "out to write next to the runs) or publish the runs first (analysis.run_summary)"
+                f"out={out} is in the repository's published results/, but {option}={path} is not: "
+                "published output is built from published runs only. Write it elsewhere (leave out "
+                "unset to write next to the runs) or publish the runs first (analysis.run_summary)"
             )
 
 

@@ -391,9 +391,9 @@ class RunDir:
         ]
         if ckpts:
             lines += [
-                f"  python -m deltaloco.evaluate {p}",
-                f"  python -m deltaloco.play {p}",
-                f"  python -m deltaloco.export {p}",
+                f"  python -m deltaloco.evaluate run={p}",
+                f"  python -m deltaloco.play run={p}",
+                f"  python -m deltaloco.export run={p}",
             ]
         if status.get("state") != "finished" and ckpts:
             lines.append(f"  python -m deltaloco.train resume={p}   # continue it")

@@ -1,31 +1,34 @@
 """``python -m deltaloco.tables``: rebuild every table of the paper from run directories on disk.
 
-    python -m deltaloco.tables [--runs runs] [--out DIR] [--format md|latex|csv|json|all]
-                               [--figures] [--include-unfinished] [--timing-runs DIR]
+    python -m deltaloco.tables [runs=runs] [out=DIR] [format=md|latex|csv|json|all]
+                               [figures=true] [include_unfinished=true] [timing_runs=DIR]
 
-Writes ``table_<key>.{md,tex,csv}`` (one file per table per format) and an index ``README.md`` into
-``--out``, the only place it writes (plus ``--out/figures/`` with ``--figures``); ``--format json``
-prints every table as JSON on stdout instead. ``--out`` defaults to ``<runs>-tables`` beside the runs
-folder (``runs-tables/`` for ``--runs runs``). The repository's published ``results/`` is written only
-when ``--out`` names it and every run folder read is published there too
-(``--runs results/runs --out results/tables``; :mod:`deltaloco.published`). ``--timing-runs`` takes the efficiency table (mean
-iteration time, relative training speed) from other runs than the rest, e.g. short runs of each encoder
-trained one after another on one machine (docs/tables.md "Timing runs"). Schema of the runs read:
-docs/tables.md.
+Overrides are Hydra's, of ``conf/tables.yaml``. Writes ``table_<key>.{md,tex,csv}`` (one file per table
+per format) and an index ``README.md`` into ``out``, the only place it writes (plus ``<out>/figures/``
+with ``figures=true``); ``format=json`` prints every table as JSON on stdout instead. ``out`` defaults to
+``<runs>-tables`` beside the runs folder (``runs-tables/`` for ``runs=runs``). The repository's published
+``results/`` is written only when ``out`` names it and every run folder read is published there too
+(``runs=results/runs out=results/tables``; :mod:`deltaloco.published`). ``timing_runs`` takes the
+efficiency table (mean iteration time, relative training speed) from other runs than the rest, e.g. short
+runs of each encoder trained one after another on one machine (docs/tables.md "Timing runs"). Schema of
+the runs read: docs/tables.md.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from collections.abc import Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 
+from omegaconf import DictConfig
+
 from deltaloco.analysis import render
 from deltaloco.analysis.runs import MIXED_PREFIX, RunSet, load_runs
 from deltaloco.analysis.tables import FlopsFn, build_all, default_flops_fn
+from deltaloco.cli import run_tool
+from deltaloco.config import UsageError
 from deltaloco.published import check_published_inputs, is_published
 
 FORMATS = ("md", "latex", "csv", "json", "all")
@@ -45,14 +48,14 @@ def check_out_dir(out: Path, *runsets: RunSet) -> None:
         root = runset.root.resolve()
         if _inside(out_r, root) or _inside(root, out_r):
             raise ValueError(
-                f"--out {str(out)!r} overlaps the runs directory {str(runset.root)!r}; "
+                f"out={str(out)!r} overlaps the runs directory {str(runset.root)!r}; "
                 f"choose a separate folder such as {default_out(runset.root)}"
             )
     readme = out / "README.md"
     if readme.is_file() and not readme.read_text(encoding="utf-8").startswith(README_MARK):
         raise ValueError(
             f"{readme} exists and was not written by deltaloco.tables; refusing to overwrite it. "
-            "Choose an empty or dedicated --out folder."
+            "Choose an empty or dedicated out= folder."
         )
 
 
@@ -64,15 +67,15 @@ def default_out(runs: Path) -> Path:
 
 
 def out_dir(out: Path | None, runs: Path, timing_runs: Path | None) -> Path:
-    """The output folder: ``--out``, or :func:`default_out`; never the published ``results/`` unless
+    """The output folder: ``out``, or :func:`default_out`; never the published ``results/`` unless
     named and built from published runs only (UsageError, a ValueError, otherwise)."""
-    inputs = [("--runs", runs)] + ([("--timing-runs", timing_runs)] if timing_runs is not None else [])
+    inputs = [("runs", runs)] + ([("timing_runs", timing_runs)] if timing_runs is not None else [])
     if out is None:
         out = default_out(runs)
         if is_published(out):
             raise ValueError(
-                f"--runs {runs} is published; name the output folder explicitly "
-                f"(the published tables: --out results/tables)"
+                f"runs={runs} is published; name the output folder explicitly "
+                f"(the published tables: out=results/tables)"
             )
         return out
     check_published_inputs(out, inputs)
@@ -98,7 +101,7 @@ def _runs_json(runset: RunSet) -> list[dict]:
 
 
 def _skipped(runset: RunSet, timing: RunSet | None) -> list:
-    """``(path, reason)`` of every run folder skipped under ``--runs`` and ``--timing-runs``."""
+    """``(path, reason)`` of every run folder skipped under ``runs`` and ``timing_runs``."""
     return runset.skipped + ([] if timing is None else timing.skipped)
 
 
@@ -149,53 +152,41 @@ def index_readme(
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops_fn) -> int:
-    parser = argparse.ArgumentParser(prog="python -m deltaloco.tables", description=__doc__.split("\n")[0])
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="root of the run directories")
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="output folder (default: <runs>-tables beside the runs; results/ only from published runs)",
-    )
-    parser.add_argument("--format", choices=FORMATS, default="all", help="output format (json: stdout)")
-    parser.add_argument("--figures", action="store_true", help="also write learning- and training-curve PNGs")
-    parser.add_argument("--include-unfinished", action="store_true", help="use runs not yet finished")
-    parser.add_argument(
-        "--timing-runs",
-        type=Path,
-        default=None,
-        help="root of the runs the efficiency table times (default: --runs)",
-    )
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(argv)
+PROG = "python -m deltaloco.tables"
 
-    try:
-        if args.format != "json" or args.figures:
-            args.out = out_dir(args.out, args.runs, args.timing_runs)
-        runset = load_runs(args.runs, include_unfinished=args.include_unfinished)
-        timing = None
-        if args.timing_runs is not None:
-            timing = load_runs(args.timing_runs, include_unfinished=args.include_unfinished)
-        if args.format != "json" or args.figures:
-            check_out_dir(args.out, runset, *([timing] if timing else []))
-    except (FileNotFoundError, ValueError) as e:
-        print(f"{parser.prog}: error: {e}", file=sys.stderr)
-        return 2
+
+def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops_fn) -> int:
+    """``python -m deltaloco.tables [key=value ...]`` (conf/tables.yaml)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    return run_tool(PROG, "tables", lambda cfg: _tables(cfg, argv, flops_fn), argv, doc=__doc__)
+
+
+def _tables(cfg: DictConfig, argv: Sequence[str], flops_fn: FlopsFn) -> int:
+    if cfg.format not in FORMATS:
+        raise UsageError(f"unknown format={cfg.format!r}; valid: {', '.join(FORMATS)}")
+    runs = Path(cfg.runs)
+    timing_runs = None if cfg.timing_runs is None else Path(cfg.timing_runs)
+    out = None if cfg.out is None else Path(cfg.out)
+    if cfg.format != "json" or cfg.figures:
+        out = out_dir(out, runs, timing_runs)
+    runset = load_runs(runs, include_unfinished=bool(cfg.include_unfinished))
+    timing = None
+    if timing_runs is not None:
+        timing = load_runs(timing_runs, include_unfinished=bool(cfg.include_unfinished))
+    if cfg.format != "json" or cfg.figures:
+        check_out_dir(out, runset, *([timing] if timing else []))
     tables = build_all(runset, flops_fn=flops_fn, timing=timing)
     mixed = sorted({n for t in tables for n in t.footnotes if n.startswith(MIXED_PREFIX)})
     for text in mixed:
-        print(f"{parser.prog}: warning: a cell {text}", file=sys.stderr)
+        print(f"{PROG}: warning: a cell {text}", file=sys.stderr)
 
     figures: list[Path] = []
-    if args.figures:
+    if cfg.figures:
         from deltaloco.analysis.figures import learning_curves, training_curves
 
-        figures = learning_curves(runset, args.out / "figures") + training_curves(
-            runset, args.out / "figures"
-        )
+        figures = learning_curves(runset, out / "figures") + training_curves(runset, out / "figures")
 
-    if args.format == "json":
+    if cfg.format == "json":
         payload = {"runs_root": str(runset.root), "runs": _runs_json(runset)}
         if timing is not None:
             payload["timing_runs_root"] = str(timing.root)
@@ -207,18 +198,16 @@ def main(argv: Sequence[str] | None = None, *, flops_fn: FlopsFn = default_flops
         sys.stdout.write("\n")
         return 0
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    fmts = FILE_FORMATS if args.format == "all" else (args.format,)
+    out.mkdir(parents=True, exist_ok=True)
+    fmts = FILE_FORMATS if cfg.format == "all" else (cfg.format,)
     written: dict[str, list[Path]] = {}
     for t in tables:
-        written[t.key] = [render.write_table(t, args.out, f) for f in fmts]
-    (args.out / "README.md").write_text(
+        written[t.key] = [render.write_table(t, out, f) for f in fmts]
+    (out / "README.md").write_text(
         index_readme(runset, tables, written, figures, argv, timing), encoding="utf-8"
     )
     n_files = sum(len(v) for v in written.values())
-    print(
-        f"deltaloco.tables: wrote {n_files} table files + README.md to {args.out} from {len(runset.runs)} runs"
-    )
+    print(f"deltaloco.tables: wrote {n_files} table files + README.md to {out} from {len(runset.runs)} runs")
     return 0
 
 

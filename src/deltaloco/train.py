@@ -37,6 +37,7 @@ import hydra.utils
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from deltaloco.cli import usage_exit
 from deltaloco.config import (
     ENCODER_EXECUTION_KEYS,
     UsageError,
@@ -475,8 +476,7 @@ def main(cfg: DictConfig) -> None:
     except UsageError as err:
         if hc.mode == RunMode.MULTIRUN:
             raise  # Hydra reports the failed job and the sweep's other jobs still run
-        print(f"python -m deltaloco.train: error: {err}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+        raise usage_exit("python -m deltaloco.train", err) from None
     except KeyboardInterrupt as stop:
         print(f"[deltaloco.train] {getattr(stop, 'message', 'interrupted')}", file=sys.stderr, flush=True)
         raise SystemExit(130) from None

@@ -16,7 +16,7 @@ def _no_flops(*args):
 
 def test_cli_writes_every_format(runs_root, tmp_path, capsys):
     out = tmp_path / "out"
-    rc = cli.main(["--runs", str(runs_root), "--out", str(out), "--figures"], flops_fn=_no_flops)
+    rc = cli.main([f"runs={runs_root}", f"out={out}", "figures=true"], flops_fn=_no_flops)
     assert rc == 0
     for key in KEYS:
         for ext in (".md", ".tex", ".csv"):
@@ -30,12 +30,12 @@ def test_cli_writes_every_format(runs_root, tmp_path, capsys):
     sim = render.read_csv(out / "table_sim.csv")
     assert sim.loc[(sim["row"] == "DELTA") & (sim["column"] == "iters_to_90"), "mean"].item() == 225.0
     # Regenerating into the same folder is allowed (README carries our mark).
-    assert cli.main(["--runs", str(runs_root), "--out", str(out), "--format", "md"], flops_fn=_no_flops) == 0
+    assert cli.main([f"runs={runs_root}", f"out={out}", "format=md"], flops_fn=_no_flops) == 0
 
 
 def test_cli_json_to_stdout(runs_root, tmp_path, capsys):
     out = tmp_path / "out"
-    rc = cli.main(["--runs", str(runs_root), "--out", str(out), "--format", "json"], flops_fn=_no_flops)
+    rc = cli.main([f"runs={runs_root}", f"out={out}", "format=json"], flops_fn=_no_flops)
     assert rc == 0 and not out.exists()  # json writes nothing
     payload = json.loads(capsys.readouterr().out)
     assert [t["key"] for t in payload["tables"]] == list(KEYS)
@@ -49,7 +49,7 @@ def test_cli_json_to_stdout(runs_root, tmp_path, capsys):
 
 
 def test_cli_missing_runs_dir_errors_clearly(tmp_path, capsys):
-    rc = cli.main(["--runs", str(tmp_path / "nope"), "--out", str(tmp_path / "out")])
+    rc = cli.main([f"runs={tmp_path / 'nope'}", f"out={tmp_path / 'out'}"])
     assert rc == 2
     err = capsys.readouterr().err
     assert "does not exist" in err and "config.yaml and metrics.csv" in err
@@ -57,12 +57,12 @@ def test_cli_missing_runs_dir_errors_clearly(tmp_path, capsys):
 
 
 def test_cli_refuses_to_write_into_runs_or_over_foreign_files(runs_root, tmp_path, capsys):
-    assert cli.main(["--runs", str(runs_root), "--out", str(runs_root / "tables")], flops_fn=_no_flops) == 2
+    assert cli.main([f"runs={runs_root}", f"out={runs_root / 'tables'}"], flops_fn=_no_flops) == 2
     assert "overlaps the runs directory" in capsys.readouterr().err
     foreign = tmp_path / "mine"
     foreign.mkdir()
     (foreign / "README.md").write_text("my notes\n")
-    assert cli.main(["--runs", str(runs_root), "--out", str(foreign)], flops_fn=_no_flops) == 2
+    assert cli.main([f"runs={runs_root}", f"out={foreign}"], flops_fn=_no_flops) == 2
     assert (foreign / "README.md").read_text() == "my notes\n"
     assert not list(foreign.glob("table_*"))
 
@@ -81,7 +81,7 @@ def test_cli_times_the_efficiency_table_from_timing_runs(runs_root, tmp_path, ca
             status={"segments": [seg]},
         )
     out = tmp_path / "out"
-    args = ["--runs", str(runs_root), "--timing-runs", str(timing), "--out", str(out), "--format", "json"]
+    args = [f"runs={runs_root}", f"timing_runs={timing}", f"out={out}", "format=json"]
     assert cli.main(args, flops_fn=_no_flops) == 0
     payload = json.loads(capsys.readouterr().out)
     cells = {
@@ -94,10 +94,10 @@ def test_cli_times_the_efficiency_table_from_timing_runs(runs_root, tmp_path, ca
     assert (
         next(c for c in sims if c["row"] == "DELTA" and c["column"] == "iters_to_90")["n"] == 2
     )  # runs_root's
-    assert cli.main(args[:-2] + ["--format", "md"], flops_fn=_no_flops) == 0
+    assert cli.main(args[:-1] + ["format=md"], flops_fn=_no_flops) == 0
     assert "Runs timed for the efficiency table" in (out / "README.md").read_text()
-    # --out inside the timing runs is refused like --out inside --runs
-    assert cli.main(args[:4] + ["--out", str(timing / "t")], flops_fn=_no_flops) == 2
+    # out inside the timing runs is refused like out inside runs
+    assert cli.main(args[:2] + [f"out={timing / 't'}"], flops_fn=_no_flops) == 2
 
 
 def test_cli_defaults_next_to_the_runs_and_never_rewrites_the_published_tables(
@@ -108,14 +108,14 @@ def test_cli_defaults_next_to_the_runs_and_never_rewrites_the_published_tables(
 
     published = results_dir() / "tables"
     before = {p.name: p.read_bytes() for p in published.iterdir() if p.is_file()}
-    monkeypatch.chdir(tmp_path)  # runs_root is tmp_path/runs: the default --runs
+    monkeypatch.chdir(tmp_path)  # runs_root is tmp_path/runs: the default runs=runs
     assert cli.main([], flops_fn=_no_flops) == 0
     assert (tmp_path / "runs-tables" / "table_sim.md").is_file()
     assert "to runs-tables from 3 runs" in capsys.readouterr().out
     # a user's runs into results/: refused before anything is read or written
-    assert cli.main(["--runs", str(runs_root), "--out", str(published)], flops_fn=_no_flops) == 2
+    assert cli.main([f"runs={runs_root}", f"out={published}"], flops_fn=_no_flops) == 2
     assert "published output is built from published runs only" in capsys.readouterr().err
     # the published runs need their output named (the default would land inside results/)
-    assert cli.main(["--runs", str(results_dir() / "runs")], flops_fn=_no_flops) == 2
-    assert "--out results/tables" in capsys.readouterr().err
+    assert cli.main([f"runs={results_dir() / 'runs'}"], flops_fn=_no_flops) == 2
+    assert "out=results/tables" in capsys.readouterr().err
     assert {p.name: p.read_bytes() for p in published.iterdir() if p.is_file()} == before

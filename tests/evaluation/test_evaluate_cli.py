@@ -20,7 +20,7 @@ TINY = [
     "terrain.resolution=0.035",  # the fine stones (radius 0.04 m) need cells below their radius
 ]
 # short episodes and courses: the untrained policy only has to produce valid rows
-SHORT = ["--set", "env.episode_length_s=0.2", "terrain.courses.time_factor=0.01"]
+SHORT = ["set.env.episode_length_s=0.2", "set.terrain.courses.time_factor=0.01"]
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +44,8 @@ def run_dir(tmp_path_factory):
 
 @pytest.mark.slow
 def test_evaluate_writes_an_evals_csv_the_tables_read(run_dir, capsys):
-    args = [str(run_dir), "--episodes", "2", "--seeds", "0", "1", *SHORT]
-    args += ["--eval-set", "suites.attention.field_start=-2.0", "print_every=10"]
+    args = [f"run={run_dir}", "episodes=2", "seeds=[0,1]", *SHORT]
+    args += ["evaluate.suites.attention.field_start=-2.0", "evaluate.print_every=10"]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "[evaluate] training seed 1 batch" in out and "ETA" in out
@@ -83,8 +83,8 @@ def test_evaluate_writes_an_evals_csv_the_tables_read(run_dir, capsys):
 def test_rerun_never_overwrites(run_dir):
     before = {p: p.read_bytes() for p in (run_dir / "evals").glob("*") if p.is_file()}
     for _ in range(2):
-        args = [str(run_dir), "--suites", "training", "--episodes", "1", "--seeds", "3"]
-        assert main(args + ["--set", "env.episode_length_s=0.03"]) == 0
+        args = [f"run={run_dir}", "suites=[training]", "episodes=1", "seeds=[3]"]
+        assert main(args + ["set.env.episode_length_s=0.03"]) == 0
     after = sorted((run_dir / "evals").glob("*.csv"))
     assert len(after) == len([p for p in before if p.suffix == ".csv"]) + 2
     assert all(p.read_bytes() == b for p, b in before.items())
@@ -96,8 +96,8 @@ def test_interrupted_evaluation_resumes_where_it_stopped(run_dir, tmp_path, monk
     from deltaloco.evaluation.output import EvalOutput
 
     out = tmp_path / "evals"
-    args = [str(run_dir), "--suites", "training", "courses", "--episodes", "1", "--seeds", "0", "1"]
-    args += ["--out", str(out), "--set", "env.episode_length_s=0.05", "terrain.courses.time_factor=0.01"]
+    args = [f"run={run_dir}", "suites=[training,courses]", "episodes=1", "seeds=[0,1]"]
+    args += [f"out={out}", "set.env.episode_length_s=0.05", "set.terrain.courses.time_factor=0.01"]
     add = EvalOutput.add
     calls = []
 
@@ -138,8 +138,8 @@ def test_interrupted_evaluation_resumes_where_it_stopped(run_dir, tmp_path, monk
 
 @pytest.mark.slow
 def test_quick_mode_writes_beside_the_evaluations_the_tables_read(run_dir):
-    args = [str(run_dir), "--quick", "--suites", "training", "--episodes", "1"]
-    assert main(args + ["--set", "env.episode_length_s=0.03"]) == 0
+    args = [f"run={run_dir}", "quick=true", "suites=[training]", "episodes=1"]
+    assert main(args + ["set.env.episode_length_s=0.03"]) == 0
     (csv,) = (run_dir / "evals" / "quick").glob("*.csv")
     df = pd.read_csv(csv)
     assert set(df["eval_seed"]) == {0} and (df["episodes"] == 1).all()
@@ -149,9 +149,9 @@ def test_quick_mode_writes_beside_the_evaluations_the_tables_read(run_dir):
 
 @pytest.mark.slow
 def test_training_layouts_give_the_same_fields_geometry(run_dir):
-    # --eval-set layouts=training: the run's own tiles in the same fields, recorded as such
-    args = [str(run_dir), "--suites", "training", "--episodes", "1", "--seeds", "0", "--out"]
-    args += [str(run_dir / "own"), "--eval-set", "layouts=training", "--set", "env.episode_length_s=0.03"]
+    # evaluate.layouts=training: the run's own tiles in the same fields, recorded as such
+    args = [f"run={run_dir}", "suites=[training]", "episodes=1", "seeds=[0]", f"out={run_dir / 'own'}"]
+    args += ["evaluate.layouts=training", "set.env.episode_length_s=0.03"]
     assert main(args) == 0
     (csv,) = (run_dir / "own").glob("*.csv")
     df = pd.read_csv(csv)
@@ -160,10 +160,9 @@ def test_training_layouts_give_the_same_fields_geometry(run_dir):
 
 @pytest.mark.slow
 def test_figures(run_dir, tmp_path):
-    args = ["figures", str(run_dir), "--out", str(tmp_path), *SHORT]
-    assert (
-        main(args + ["--eval-set", "figures.attention.step=5", "figures.attention.touchdown_steps=10"]) == 0
-    )
+    args = ["figures", f"run={run_dir}", f"out={tmp_path}", *SHORT]
+    args += ["evaluate.figures.attention.step=5", "evaluate.figures.attention.touchdown_steps=10"]
+    assert main(args) == 0
     names = sorted(p.name for p in tmp_path.glob("*.png"))
     assert names == [f"attention_{run_dir.name}-0.png", "terrain_gallery.png"]
     assert all(p.stat().st_size > 10_000 for p in tmp_path.glob("*.png"))

@@ -48,7 +48,7 @@ def test_missing_or_incomplete_run_dir_is_a_clear_error(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="no checkpoints"):
         resolve_checkpoint(tmp_path / "empty")
-    assert main([str(tmp_path / "nope")]) == 2
+    assert main([f"run={tmp_path / 'nope'}"]) == 2
     assert "no such run directory" in capsys.readouterr().err
 
 

@@ -105,12 +105,15 @@ def test_sidecar_matches_the_graph_and_the_config(tmp_path):
 
 def test_refuses_to_overwrite_unless_forced_or_stamped(tmp_path, capsys):
     run, _ = make_run(tmp_path, ["encoder=mlp"])
-    main([str(run)])
+    assert main([f"run={run}"]) == 0
     printed = capsys.readouterr().out
     assert "onnxruntime" in printed and "torchscript" in printed and "FAIL" not in printed
     before = {f: (run / "export" / f).read_bytes() for f in FILES}
-    with pytest.raises(FileExistsError, match="--force"):
+    with pytest.raises(FileExistsError, match="force=true"):
         export_policy(run)
+    assert main([f"run={run}"]) == 2 and "stamp=true" in capsys.readouterr().err
+    assert main([f"run={run}", "force=true", "stamp=true"]) == 2
+    assert "exclude each other" in capsys.readouterr().err
     assert {f: (run / "export" / f).read_bytes() for f in FILES} == before
     stamped = export_policy(run, stamp=True)
     assert stamped.out_dir != run / "export" and all((stamped.out_dir / f).is_file() for f in FILES)

@@ -309,7 +309,7 @@ def load_runs(root: Path, *, include_unfinished: bool = False) -> RunSet:
             print(f"deltaloco.tables: skipping {d}: {e}", file=sys.stderr)
             continue
         if run.state != "finished" and not include_unfinished:
-            out.skipped.append((d, f"state is {run.state!r}, not 'finished' (use --include-unfinished)"))
+            out.skipped.append((d, f"state is {run.state!r}, not 'finished' (use include_unfinished=true)"))
             continue
         out.runs.append(run)
     _drop_duplicate_seeds(out)
@@ -318,7 +318,7 @@ def load_runs(root: Path, *, include_unfinished: bool = False) -> RunSet:
 
 def _drop_duplicate_seeds(runset: RunSet) -> None:
     """Two runs with the same (encoder, map, curriculum, seed) would count as two seeds of one cell (e.g.
-    ``--runs runs`` over both the main and the efficiency sweep): keep a finished one over an unfinished
+    ``runs=runs`` over both the main and the efficiency sweep): keep a finished one over an unfinished
     one, then the longest (most logged iterations; the later path on a tie), and list the others as
     skipped, with a warning."""
     groups: dict[tuple, list[Run]] = {}

@@ -73,7 +73,7 @@ def layouts_note(rows) -> str | None:  # noqa: ANN001 - a frame of evals rows
     if set(kinds) == {"heldout"}:
         return None
     if set(kinds) == {"training"}:
-        return "evaluated on the run's own training tiles (deltaloco.evaluate --eval-set layouts=training)"
+        return "evaluated on the run's own training tiles (deltaloco.evaluate evaluate.layouts=training)"
     return (
         "evaluated (in part) on the run's own training tiles: an evals CSV written before held-out "
         "layouts (no layouts column), or layouts=training"

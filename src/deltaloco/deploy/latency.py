@@ -1,6 +1,6 @@
 """CPU latency of one batch-1 inference of the exported policy (onnxruntime and TorchScript).
 
-A benchmark, not a test: ``python -m deltaloco.export <run> --latency``. Each backend runs ``warmup``
+A benchmark, not a test: ``python -m deltaloco.export run=<run> latency=true``. Each backend runs ``warmup``
 untimed inferences, then ``runs`` timed ones (``time.perf_counter_ns`` around each call, inputs prepared
 beforehand); reported are the median, p99 and mean in milliseconds, with the thread count used.
 """

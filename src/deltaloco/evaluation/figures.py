@@ -1,6 +1,7 @@
 """The paper's figures from a run: DELTA's attention on stepping stones and the terrain gallery (PNG).
 
-``python -m deltaloco.evaluate figures <run> [--only attention gallery] [--out results/figures]``.
+``python -m deltaloco.evaluate figures run=<run> [only=[attention,gallery]] [out=results/figures]``
+(``conf/evaluate_figures.yaml``).
 
 - ``attention_<run>-<it>.png``: at one stepping-stone state, (a) the clean elevation map (z in the base
   frame, height colormap) with the final-layer sampling locations and the touchdowns of the next
@@ -26,6 +27,9 @@ from deltaloco.evaluation.protocol import CheckpointRef, run_first_episodes, see
 from deltaloco.obs_layout import SUCCESS_DISTANCE
 from deltaloco.plotting import pyplot, save
 from deltaloco.terrain.preview import draw_heights
+
+FIGURES = ("attention", "gallery")
+"""The figures :func:`make_figures` draws (``only=``)."""
 
 
 def attention_colormap():  # noqa: ANN201
@@ -226,7 +230,7 @@ def terrain_gallery(
 def make_figures(
     target: str | Path | None,
     *,
-    only: Sequence[str] = ("attention", "gallery"),
+    only: Sequence[str] = FIGURES,
     out: str | Path | None = None,
     device: str | None = None,
     iteration: int | None = None,
