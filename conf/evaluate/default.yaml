@@ -1,5 +1,5 @@
-# python -m deltaloco.evaluate <run dir | checkpoint> (docs/evaluation.md). Not in the root defaults:
-# the CLI loads this file directly (or compose with +evaluate=default). Command-line flags override it.
+# The evaluation protocol (docs/evaluation.md): the `evaluate` node of conf/evaluate.yaml and
+# conf/evaluate_figures.yaml, composed through their defaults lists; override as evaluate.<key>=<value>.
 seeds: [0, 1, 2, 3, 4]     # the paper: 5 fixed evaluation seeds ...
 episodes: 200              # ... x 200 episodes per terrain / course = 1,000 episodes
 max_envs: 4096             # parallel envs per batch (more episodes run in several batches)
@@ -14,7 +14,7 @@ field:                     # each field: a training-size tile between mirror ima
   flank_fraction: 0.75     # mirrored strip on either side, of the tile's width (4 m tiles: 10 m fields)
   margin: 0.0              # [m] a base this far outside its field ends the episode as a failure
   spawn: {x: 0.2, y_fraction: 0.5, yaw: 0.0}   # spawn offsets on the pad: +-0.2 m, +-1 m, facing +x
-# --quick: a quick check, written to <run>/evals/quick/ (the tables never read it)
+# quick=true: a quick check, written to <run>/evals/quick/ (the tables never read it)
 quick:
   seeds: [0]
   episodes: 8

@@ -3,7 +3,7 @@
 # (config.yaml, metrics.csv, status.json per run) into one folder per machine, with the command beside them.
 #   bash tools/gpu/ingest_timing.sh <files_at> <dest, e.g. results/timing/h100-2026-12-20> "<command the GPU ran>"
 # A run folder that already exists under <dest> is refused, never overwritten. Then:
-#   python -m deltaloco.tables --runs results/runs --timing-runs results/timing --out results/tables ...
+#   python -m deltaloco.tables runs=results/runs timing_runs=results/timing out=results/tables ...
 # File names and layout: deltaloco.rundir.RunDir, through tools/gpu/runs.py.
 set -euo pipefail
 src=$1 dest=$2 cmd=$3
