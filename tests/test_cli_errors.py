@@ -19,10 +19,10 @@ TOOLS = {
     "deltaloco.export": lambda missing: [f"run={missing}"],
     "deltaloco.play": lambda missing: [f"run={missing}"],
     "deltaloco.tables": lambda missing: [f"runs={missing}"],
-    "deltaloco.analysis.episodes": lambda missing: [missing],
-    "deltaloco.analysis.gradients": lambda missing: [missing],
-    "deltaloco.analysis.compare": lambda missing: [missing, "--out", missing + "-compare"],
-    "deltaloco.analysis.run_summary": lambda missing: [missing, "--out", missing + "-published"],
+    "deltaloco.analysis.episodes": lambda missing: [f"run={missing}"],
+    "deltaloco.analysis.gradients": lambda missing: [f"run={missing}"],
+    "deltaloco.analysis.compare": lambda missing: [f"runs=[{missing}]", f"out={missing}-compare"],
+    "deltaloco.analysis.run_summary": lambda missing: [f"run={missing}", f"out={missing}-published"],
 }
 
 
@@ -57,9 +57,9 @@ LOADERS = {
     "deltaloco.evaluate": lambda run, out: [f"run={run}", f"out={out}"],
     "deltaloco.export": lambda run, out: [f"run={run}", f"out={out}"],
     "deltaloco.play": lambda run, out: [f"run={run}", f"out={out}"],
-    "deltaloco.analysis.episodes": lambda run, out: [run, "--out", out],
-    "deltaloco.analysis.gradients": lambda run, out: [run, "--out", out],
-    "deltaloco.analysis.run_summary": lambda run, out: [run, "--out", out],
+    "deltaloco.analysis.episodes": lambda run, out: [f"run={run}", f"out={out}"],
+    "deltaloco.analysis.gradients": lambda run, out: [f"run={run}", f"out={out}"],
+    "deltaloco.analysis.run_summary": lambda run, out: [f"run={run}", f"out={out}"],
 }
 
 

@@ -113,7 +113,7 @@ def test_next_steps_name_the_files_and_commands(tmp_path):
     run = _run(tmp_path)
     text = "\n".join(run.next_steps())
     assert str(run.metrics_path) in text and str(run.checkpoint_path(4)) in text
-    assert f"python -m deltaloco.analysis.run_summary {run.path}" in text
+    assert f"python -m deltaloco.analysis.run_summary run={run.path}" in text
     for command in ("evaluate", "play", "export"):
         assert f"python -m deltaloco.{command} run={run.path}" in text
     assert f"resume={run.path}" in text  # stopped, not finished

@@ -88,9 +88,11 @@ def compose_tool(config_name: str, overrides: Sequence[str] = ()) -> DictConfig:
                 raise UsageError(message) from None
     finally:
         GlobalHydra.instance().clear()
-    missing = sorted(OmegaConf.missing_keys(cfg))
+    unset = OmegaConf.missing_keys(cfg)
+    top = [str(k) for k in cfg.keys()]
+    missing = [k for k in top if k in unset] + sorted(k for k in unset if k not in top)
     if missing:
-        raise UsageError(f"missing required key {missing[0]!r}: give {missing[0]}=<value>")
+        raise UsageError("missing required " + ", ".join(f"{k}=<value>" for k in missing))
     return cfg
 
 
@@ -99,7 +101,9 @@ def run_overrides(node: Any) -> list[str]:
     if node is None:
         return []
     items = flatten(OmegaConf.to_container(node, resolve=True))
-    return [f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in items.items()]
+    return [
+        f"{k}={v if isinstance(v, str) else json.dumps(v, separators=(',', ':'))}" for k, v in items.items()
+    ]
 
 
 def usage_exit(prog: str, err: BaseException) -> SystemExit:

@@ -387,7 +387,7 @@ class RunDir:
             lines.append(f"  wandb        {writer['url']}")
         lines += [
             "next:",
-            f"  python -m deltaloco.analysis.run_summary {p} --out {p}/summary   # learning-curve PNG",
+            f"  python -m deltaloco.analysis.run_summary run={p} out={p}/summary   # learning-curve PNG",
         ]
         if ckpts:
             lines += [

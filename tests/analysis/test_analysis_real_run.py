@@ -39,7 +39,7 @@ def test_tables_from_a_real_smoke_run(tmp_path):
     assert run.name in (out / "README.md").read_text()
     # publishing the run: summary.json + learning curve from the run dir alone, never overwritten
     pub = tmp_path / "published"
-    assert run_summary.main([str(run.path), f"out={pub}", "--command", "train=smoke"]) == 0
+    assert run_summary.main([f"run={run.path}", f"out={pub}", "command='train=smoke'"]) == 0
     summary = json.loads((pub / "summary.json").read_text())
     assert summary["iterations"] == 3 and summary["env_steps"] > 0 and summary["command"] == "train=smoke"
     assert set(summary["final_stage"]) == set(run_set_terrains(run))
@@ -50,7 +50,7 @@ def test_tables_from_a_real_smoke_run(tmp_path):
     std = summary["obs_normaliser_std"]
     assert list(std) == [name for name, _ in PROPRIO_TERMS] and all(0.0 <= v < 100.0 for v in std.values())
     assert (pub / "learning_curve.png").stat().st_size > 0
-    assert run_summary.main([str(run.path), f"out={pub}"]) == 2
+    assert run_summary.main([f"run={run.path}", f"out={pub}"]) == 2
 
 
 def run_set_terrains(run):

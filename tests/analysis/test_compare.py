@@ -55,12 +55,7 @@ def test_cli_writes_png_and_tables_and_refuses_bad_input(tmp_path, capsys):
     a = _metrics(tmp_path, "a", _rows(6, lambda i: 1.0))
     b = _metrics(tmp_path, "b", _rows(6, lambda i: 1.0 + 0.1 * i))
     out = tmp_path / "cmp" / "arms.png"
-    assert (
-        compare.main(
-            [str(a), str(b), "--label", "std1", "--label", "std3", "--out", str(out), "--window", "3"]
-        )
-        == 0
-    )
+    assert compare.main([f"runs=[{a},{b}]", "labels=[std1,std3]", f"out={out}", "window=3"]) == 0
     assert out.stat().st_size > 0
     table = pd.read_csv(out.with_suffix(".csv"))
     assert table[["run", "first_iteration"]].values.tolist() == [
@@ -71,14 +66,15 @@ def test_cli_writes_png_and_tables_and_refuses_bad_input(tmp_path, capsys):
     ]
     assert table["mean_stage"].tolist() == pytest.approx([1.0, 1.0, 1.1, 1.4])
     capsys.readouterr()
-    with pytest.raises(SystemExit):
-        compare.main([str(a), str(tmp_path / "missing"), "--out", str(out)])
+    assert compare.main([f"runs=[{a},{tmp_path / 'missing'}]", f"out={out}"]) == 2
     err = capsys.readouterr().err
     assert "no metrics.csv in" in err and "missing" in err and str(a) + "," not in err
     with pytest.raises(FileNotFoundError, match="no metrics.csv"):
         compare.load(tmp_path / "missing")
-    with pytest.raises(SystemExit):
-        compare.main([str(a), str(b), "--label", "x", "--out", str(out)])
+    assert compare.main([f"runs=[{a},{b}]", "labels=[x]", f"out={out}"]) == 2
+    assert "1 labels for 2 runs" in capsys.readouterr().err
+    assert compare.main([f"runs={a}", f"out={out}"]) == 2
+    assert "runs must be a list" in capsys.readouterr().err
     with pytest.raises(ValueError, match="valid"):
         compare.plot({"a": compare.load(a)}, out, x="wall_time")
 
@@ -90,8 +86,8 @@ def test_at_compares_runs_and_arms_over_a_span_hand_checked(tmp_path, capsys):
         for n, s in stages.items()
     ]
     out = tmp_path / "cmp" / "arms.png"
-    argv = [str(d) for d in dirs] + ["--out", str(out), "--at", "5:10"]
-    argv += ["--arm", "DELTA", "--arm", "DELTA", "--arm", "MLP", "--arm", "MLP"]
+    argv = ["runs=[" + ",".join(str(d) for d in dirs) + "]", f"out={out}", "at=5:10"]
+    argv += ["arms=[DELTA,DELTA,MLP,MLP]"]
     assert compare.main(argv) == 0
     per_run = pd.read_csv(tmp_path / "cmp" / "arms_at_5-10.csv")
     assert per_run["arm"].tolist() == ["DELTA", "DELTA", "MLP", "MLP"]
@@ -114,10 +110,8 @@ def test_at_refuses_a_span_a_run_did_not_log_and_bad_spans(tmp_path, capsys):
         ("9:3", "START < END"),
         ("x", "START:END"),
     ):
-        with pytest.raises(SystemExit):
-            compare.main([str(a), str(short), "--out", str(out), "--at", at])
+        assert compare.main([f"runs=[{a},{short}]", f"out={out}", f"at={at}"]) == 2
         assert msg in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        compare.main([str(a), str(short), "--out", str(out), "--at", "0:5", "--arm", "x"])
-    assert "1 --arm for 2 runs" in capsys.readouterr().err
+    assert compare.main([f"runs=[{a},{short}]", f"out={out}", "at=0:5", "arms=[x]"]) == 2
+    assert "1 arms for 2 runs" in capsys.readouterr().err
     assert not (tmp_path / "arms_at_5-10.md").exists()

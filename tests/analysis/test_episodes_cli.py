@@ -15,8 +15,8 @@ def test_episode_table_of_a_real_run(tmp_path, capsys):
     (run,) = runs.iterdir()
     out = tmp_path / "episodes.csv"
     # 1 s episodes (instead of 4 s) keep it quick: 100 policy steps at 100 Hz, every env ends at least one
-    short = ["--set", "env.episode_length_s=1.0"]
-    assert episodes.main([str(run), "--envs", "3", "--steps", "100", *short, "--out", str(out)]) == 0
+    short = ["set.env.episode_length_s=1.0"]
+    assert episodes.main([f"run={run}", "envs=3", "steps=100", *short, f"out={out}"]) == 0
     text = capsys.readouterr().out
     assert "sampled actions" in text and "timeout_travel_ratio" in text
     df = pd.read_csv(out, comment="#")
@@ -34,16 +34,16 @@ def test_episode_table_of_a_real_run(tmp_path, capsys):
     summary = episodes.summarise(df)
     assert summary.iloc[-1]["terrain"] == "all" and summary.iloc[-1]["episodes"] == len(df)
     # the action mean runs too; an existing table is never overwritten; a missing run is a clear error
-    assert episodes.main([str(run), "--envs", "2", "--steps", "5", "--deterministic"]) == 0
+    assert episodes.main([f"run={run}", "envs=2", "steps=5", "deterministic=true"]) == 0
     assert "action mean" in capsys.readouterr().out
-    assert episodes.main([str(run), "--envs", "3", "--out", str(out)]) == 2
+    assert episodes.main([f"run={run}", "envs=3", f"out={out}"]) == 2
     assert "never overwritten" in capsys.readouterr().err
-    assert episodes.main([str(tmp_path / "nope")]) == 2
+    assert episodes.main([f"run={tmp_path / 'nope'}"]) == 2
     assert "no such run directory" in capsys.readouterr().err
-    # --set: the same policy on another env setting (here a fixed command), recorded in the header
+    # set.*: the same policy on another env setting (here a fixed command), recorded in the header
     fixed = tmp_path / "fixed.csv"
-    sets = ["--set", "env.commands.lin_vel_x=[0.5,0.5]", "--set", "env.commands.lin_vel_y=[0.0,0.0]", *short]
-    assert episodes.main([str(run), "--envs", "2", "--steps", "100", *sets, "--out", str(fixed)]) == 0
+    sets = ["set.env.commands.lin_vel_x=[0.5,0.5]", "set.env.commands.lin_vel_y=[0.0,0.0]", *short]
+    assert episodes.main([f"run={run}", "envs=2", "steps=100", *sets, f"out={fixed}"]) == 0
     df = pd.read_csv(fixed, comment="#")
     assert len(df) >= 2 and (df["v_x"] == 0.5).all() and (df["v_y"] == 0.0).all()
     assert (

@@ -15,7 +15,7 @@ def test_gradient_split_of_a_real_run(tmp_path, capsys):
     runs = smoke_run(tmp_path, "train.max_iterations=1", "encoder=mlp")
     (run,) = runs.iterdir()
     out = tmp_path / "split.json"
-    assert gradients.main([str(run), "--envs", "3", "--lr", "1e-3", "--out", str(out)]) == 0
+    assert gradients.main([f"run={run}", "envs=3", "lr=[1e-3]", f"out={out}"]) == 0
     text = capsys.readouterr().out
     assert "share_encoder=True" in text and "encoder" in text
     report = json.loads(out.read_text())
@@ -29,7 +29,7 @@ def test_gradient_split_of_a_real_run(tmp_path, capsys):
     assert group["0"] == {"encoder": 0.0, "actor_head": 0.0}
     assert group["0.001"]["encoder"] > 0 and group["0.001"]["actor_head"] > 0
     # an existing report is never overwritten; a missing run directory is a clear error
-    assert gradients.main([str(run), "--envs", "3", "--out", str(out)]) == 2
+    assert gradients.main([f"run={run}", "envs=3", f"out={out}"]) == 2
     assert "never overwritten" in capsys.readouterr().err
-    assert gradients.main([str(tmp_path / "nope")]) == 2
+    assert gradients.main([f"run={tmp_path / 'nope'}"]) == 2
     assert "no such run directory" in capsys.readouterr().err

@@ -12,5 +12,7 @@ set -euo pipefail
 src=$1 run=$2 dest=$3 cmd=$4
 [[ -d $src/run ]] || { echo "no run/ under $src" >&2; exit 2; }
 python tools/gpu/runs.py ingest "$src/run" "$run"
-python -m deltaloco.analysis.run_summary "$run" --out "$dest" --force --command "$cmd"
+q="'"
+# a Hydra quoted string: the command's own single quotes escaped
+python -m deltaloco.analysis.run_summary "run=$run" "out=$dest" force=true "command='${cmd//$q/\\$q}'"
 python tools/gpu/runs.py publish-checkpoint "$run" "$dest"

@@ -8,8 +8,6 @@ run's own number of envs). Nothing is written into the run directory and no exte
 
 from __future__ import annotations
 
-import argparse
-import sys
 import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -85,29 +83,28 @@ def checkpoint_runner(
         yield LoadedCheckpoint(ref=ref, cfg=cfg, env=env, runner=runner)
 
 
-def add_checkpoint_args(parser: argparse.ArgumentParser, *, out_help: str) -> None:
-    """The options every checkpoint diagnostic takes: target, --iteration, --envs, --device, --seed, --out,
-    --set."""
-    parser.add_argument("target", help="a run directory (latest checkpoint) or a checkpoints/model_<it>.pt")
-    parser.add_argument("--iteration", type=int, default=None, help="that checkpoint of the run directory")
-    parser.add_argument("--envs", type=int, default=64, help="environments (default 64)")
-    parser.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=None, help=out_help)
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override the run's config for this diagnostic (repeatable), e.g. terrain.pit_depth=[0.05,1.0]",
-    )
+def checkpoint_options(cfg: DictConfig) -> dict[str, Any]:
+    """The :func:`checkpoint_runner` arguments of a diagnostic's composed config
+    (``conf/analysis/checkpoint.yaml``: run, iteration, envs, device, seed, ``set.*``)."""
+    from deltaloco.cli import run_overrides
+
+    return {
+        "target": cfg.run,
+        "envs": int(cfg.envs),
+        "device": str(cfg.device),
+        "seed": int(cfg.seed),
+        "iteration": cfg.iteration,
+        "overrides": run_overrides(cfg.set),
+    }
 
 
-def existing_output(out: Path | None, prog: str) -> bool:
-    """True (with ``<prog>: error: ...`` printed) when ``out`` exists: a diagnostic's output is never
-    overwritten."""
-    if out is not None and out.exists():
-        print(f"{prog}: error: {out} exists; it is never overwritten: choose a new path", file=sys.stderr)
-        return True
-    return False
+def new_output(out: str | None) -> Path | None:
+    """``out`` as a path, refused (UsageError) when it exists: a diagnostic's output is never overwritten."""
+    from deltaloco.config import UsageError
+
+    if out is None:
+        return None
+    path = Path(out)
+    if path.exists():
+        raise UsageError(f"out={path} exists; it is never overwritten: choose a new path")
+    return path

@@ -1,31 +1,33 @@
 """Overlay the learning curves of several runs (an experiment's arms) in one PNG and one table.
 
-    python -m deltaloco.analysis.compare RUN [RUN ...] [--label NAME ...] --out compare.png
-        [--x iteration|env_steps] [--smooth 10] [--window 50] [--at START:END [--arm ARM ...]]
+    python -m deltaloco.analysis.compare runs=[RUN,...] [labels=[NAME,...]] out=compare.png
+        [x=iteration|env_steps] [smooth=10] [window=50] [at=START:END [arms=[ARM,...]]]
 
 A RUN is a run directory or a published results directory (anything holding ``metrics.csv``). Per run
 and iteration the curves are: the curriculum's mean stage, the mean over terrains of the success EMA and
 of the travel ratio (displacement / commanded distance), the mean episode length [policy steps] and the
-base/thigh-contact failure rate (failures per env step). ``--smooth`` is a trailing rolling mean over that
+base/thigh-contact failure rate (failures per env step). ``smooth`` is a trailing rolling mean over that
 many iterations (plotting only). The table beside the PNG (``<out>.md`` and ``<out>.csv``) gives every
-curve's unsmoothed mean over consecutive ``--window``-iteration windows, so that arms are compared at the
+curve's unsmoothed mean over consecutive ``window``-iteration windows, so that arms are compared at the
 same iterations.
 
-``--at START:END`` compares the runs over iterations ``START <= iteration < END`` (every run must have
+``at=START:END`` compares the runs over iterations ``START <= iteration < END`` (every run must have
 logged all of them): ``<out>_at_START-END.md``/``.csv`` give each run's mean of every curve there, then
-per arm (``--arm``, one per run, e.g. the encoder; default: one arm per run) the mean ± sample std over its
+per arm (``arms``, one per run, e.g. the encoder; default: one arm per run) the mean ± sample std over its
 runs (seeds), and with exactly two arms Welch's t, its degrees of freedom and the two-sided p per curve.
 """
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
+from omegaconf import DictConfig, ListConfig
 
 from deltaloco.analysis.aggregate import seed_stats, welch
+from deltaloco.cli import run_tool
+from deltaloco.config import UsageError
 from deltaloco.plotting import pyplot, save
 from deltaloco.rundir import RunDir
 
@@ -175,53 +177,51 @@ def plot(runs: dict[str, pd.DataFrame], out: Path, *, x: str = "iteration", smoo
     return save(fig, out, dpi=110)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m deltaloco.analysis.compare", description=__doc__.split("\n")[0]
-    )
-    p.add_argument("runs", nargs="+", type=Path, help="run directories (or results dirs with metrics.csv)")
-    p.add_argument("--label", action="append", default=None, help="one per run (default: directory names)")
-    p.add_argument("--out", type=Path, required=True, help="PNG to write (a .md and .csv go beside it)")
-    p.add_argument("--x", choices=X_AXES, default="iteration")
-    p.add_argument("--smooth", type=int, default=10)
-    p.add_argument("--window", type=int, default=50)
-    p.add_argument("--at", default=None, help="START:END: compare runs and arms over these iterations")
-    p.add_argument("--arm", action="append", default=None, help="with --at: one per run (default: its label)")
-    args = p.parse_args(argv)
-    labels = args.label or [r.name for r in args.runs]
-    arms = args.arm or labels
-    if len(arms) != len(args.runs):
-        p.error(f"{len(arms)} --arm for {len(args.runs)} runs: give one per run or none")
-    try:
-        span = parse_span(args.at) if args.at is not None else None
-    except ValueError as e:
-        p.error(str(e))
-    if len(labels) != len(args.runs):
-        p.error(f"{len(labels)} --label for {len(args.runs)} runs: give one per run or none")
+PROG = "python -m deltaloco.analysis.compare"
+
+
+def _names(value: object, key: str) -> list[str] | None:
+    if value is None:
+        return None
+    if isinstance(value, str) or not isinstance(value, Sequence | ListConfig):
+        raise UsageError(f"{key} must be a list, e.g. {key}=[a,b], got {value!r}")
+    return [str(v) for v in value]
+
+
+def _compare(cfg: DictConfig) -> None:
+    paths = [Path(r) for r in _names(cfg.runs, "runs") or []]
+    if not paths:
+        raise UsageError("runs=[...] names no run")
+    labels = _names(cfg.labels, "labels") or [r.name for r in paths]
+    if len(labels) != len(paths):
+        raise UsageError(f"{len(labels)} labels for {len(paths)} runs: give one per run or none")
     if len(set(labels)) != len(labels):
-        p.error(f"labels must differ, got {labels}")
-    try:
-        runs = {label: load(run) for label, run in zip(labels, args.runs)}
-    except FileNotFoundError as e:  # load's message names the run: a usage error, not a traceback
-        p.error(str(e))
-    png = plot(runs, args.out, x=args.x, smooth=args.smooth)
-    table = window_table(runs, args.window)
-    table.to_csv(args.out.with_suffix(".csv"), index=False)
-    args.out.with_suffix(".md").write_text(to_markdown(table))
-    print(f"compare: wrote {png}, {args.out.with_suffix('.md')}, {args.out.with_suffix('.csv')}")
+        raise UsageError(f"labels must differ, got {labels}")
+    arms = _names(cfg.arms, "arms") or labels
+    if len(arms) != len(paths):
+        raise UsageError(f"{len(arms)} arms for {len(paths)} runs: give one per run or none")
+    span = parse_span(str(cfg.at)) if cfg.at is not None else None
+    runs = {label: load(run) for label, run in zip(labels, paths)}  # FileNotFoundError names the run
+    out = Path(cfg.out)
+    png = plot(runs, out, x=str(cfg.x), smooth=int(cfg.smooth))
+    table = window_table(runs, int(cfg.window))
+    table.to_csv(out.with_suffix(".csv"), index=False)
+    out.with_suffix(".md").write_text(to_markdown(table))
+    print(f"compare: wrote {png}, {out.with_suffix('.md')}, {out.with_suffix('.csv')}")
     if span is not None:
-        try:
-            means = span_means(runs, arms, *span)
-        except ValueError as e:
-            p.error(str(e))
-        stem = args.out.with_name(f"{args.out.stem}_at_{span[0]}-{span[1]}")
+        means = span_means(runs, arms, *span)
+        stem = out.with_name(f"{out.stem}_at_{span[0]}-{span[1]}")
         means.to_csv(stem.with_suffix(".csv"), index=False)
         arms_md = to_markdown(arm_table(means))
         head = f"Iterations {span[0]}..{span[1] - 1}: mean per run, then mean ± std over each arm's runs.\n\n"
         stem.with_suffix(".md").write_text(head + to_markdown(means) + "\n" + arms_md)
         print(arms_md, end="")
         print(f"compare: wrote {stem.with_suffix('.md')}, {stem.with_suffix('.csv')}")
-    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m deltaloco.analysis.compare runs=[...] out=... [key=value ...]`` (conf/analysis/compare.yaml)."""
+    return run_tool(PROG, "analysis/compare", _compare, argv, doc=__doc__)
 
 
 if __name__ == "__main__":

@@ -1,31 +1,31 @@
-"""``python -m deltaloco.analysis.episodes <run dir | checkpoint>``: how training episodes end.
+"""``python -m deltaloco.analysis.episodes run=<run dir | checkpoint>``: how training episodes end.
 
 Rolls a checkpoint's policy out on the run's own training env and curriculum (its ``config.yaml``, a
 small number of envs, CPU by default) and records every episode that ends: terrain type and stage,
 command, duration, base displacement, the expected travel ``|v_cmd_xy| t``, their ratio, whether it
 failed and whether the curriculum's success rule counted it. Answers "why does the curriculum not
 promote": a policy that stands scores a travel ratio near 0 on its time-outs, one that walks but falls
-shows failures. ``--deterministic`` rolls out the action mean (the deployed policy), the default samples
+shows failures. ``deterministic=true`` rolls out the action mean (the deployed policy), the default samples
 the training distribution (what PPO and the curriculum see).
 
-    python -m deltaloco.analysis.episodes runs/gpu/delta-26x16-standard-s0 --envs 64 --steps 450
+    python -m deltaloco.analysis.episodes run=runs/gpu/delta-26x16-standard-s0 envs=64 steps=450
 
-Prints a per-terrain summary; ``--out`` writes the per-episode table to a new CSV (never overwritten).
+Prints a per-terrain summary; ``out=<file>`` writes the per-episode table to a new CSV (never overwritten).
 Envs start at random points of their first episode, as in training, so the first endings are short.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 import torch
+from omegaconf import DictConfig
 
-from deltaloco.analysis.checkpoint_runner import add_checkpoint_args, existing_output
+from deltaloco.analysis.checkpoint_runner import checkpoint_options, new_output
+from deltaloco.cli import run_tool
 
 COLUMNS = (
     "terrain",
@@ -141,30 +141,12 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m deltaloco.analysis.episodes", description=__doc__.split("\n")[0]
-    )
-    add_checkpoint_args(p, out_help="write the per-episode table to this new CSV")
-    p.add_argument("--steps", type=int, default=450, help="policy steps to roll out (default 450)")
-    p.add_argument("--deterministic", action="store_true", help="the action mean instead of samples")
-    args = p.parse_args(argv)
-    if existing_output(args.out, p.prog):
-        return 2
-    try:
-        df, meta = record(
-            args.target,
-            envs=args.envs,
-            steps=args.steps,
-            deterministic=args.deterministic,
-            device=args.device,
-            seed=args.seed,
-            iteration=args.iteration,
-            overrides=args.overrides,
-        )
-    except (FileNotFoundError, ValueError) as err:
-        print(f"{p.prog}: error: {err}", file=sys.stderr)
-        return 2
+PROG = "python -m deltaloco.analysis.episodes"
+
+
+def _episodes(cfg: DictConfig) -> None:
+    out = new_output(cfg.out)
+    df, meta = record(**checkpoint_options(cfg), steps=int(cfg.steps), deterministic=bool(cfg.deterministic))
     policy = "action mean" if meta["deterministic"] else "sampled actions"
     print(
         f"{meta['checkpoint']} (iteration {meta['iteration']}): {meta['envs']} envs x {meta['steps']} steps, "
@@ -172,14 +154,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         "and no failure"
     )
     print(summarise(df).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        with open(args.out, "x") as f:
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "x") as f:
             for key, value in meta.items():
                 f.write(f"# {key}: {value}\n")
             df.to_csv(f, index=False)
-        print(f"wrote {args.out}")
-    return 0
+        print(f"wrote {out}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m deltaloco.analysis.episodes run=... [key=value ...]`` (conf/analysis/episodes.yaml)."""
+    return run_tool(PROG, "analysis/episodes", _episodes, argv, doc=__doc__)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""``python -m deltaloco.analysis.gradients <run dir | checkpoint>``: which loss shapes which parameters.
+"""``python -m deltaloco.analysis.gradients run=<run dir | checkpoint>``: which loss shapes which parameters.
 
 With a shared terrain encoder (``share_encoder: true``, the paper's setting) the encoder receives the
 gradients of PPO's surrogate (through the actor) and of the value loss (through the critic), and rsl-rl
@@ -10,27 +10,26 @@ parameter group: ``encoder``, ``actor_head`` (the actor MLP and the action std) 
 how far one optimizer step on each term alone moves the policy (KL of the action distribution, the
 quantity rsl-rl's adaptive learning-rate schedule reacts to).
 
-    python -m deltaloco.analysis.gradients runs/delta-26x16-standard-s0 --envs 64
+    python -m deltaloco.analysis.gradients run=runs/delta-26x16-standard-s0 envs=64 lr=[1e-4,1e-3]
 
-A diagnostic for researchers, not a table of the paper: nothing is written unless ``--out`` names a new
+A diagnostic for researchers, not a table of the paper: nothing is written unless ``out=`` names a new
 JSON file (an existing file is never overwritten).
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import math
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.analysis.checkpoint_runner import add_checkpoint_args, existing_output
+from deltaloco.analysis.checkpoint_runner import checkpoint_options, new_output
+from deltaloco.cli import run_tool
 
 GROUPS = ("encoder", "actor_head", "critic_head")
 TERMS = ("surrogate", "value", "entropy")
@@ -250,40 +249,22 @@ def render(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m deltaloco.analysis.gradients", description=__doc__.split("\n")[0]
-    )
-    add_checkpoint_args(p, out_help="write the report to this new JSON file")
-    p.add_argument(
-        "--lr",
-        type=float,
-        nargs="*",
-        default=[],
-        help="learning rates to measure one step's KL at, besides the checkpoint's",
-    )
-    args = p.parse_args(argv)
-    if existing_output(args.out, p.prog):
-        return 2
-    try:
-        report = analyse(
-            args.target,
-            envs=args.envs,
-            device=args.device,
-            seed=args.seed,
-            iteration=args.iteration,
-            overrides=args.overrides,
-            learning_rates=args.lr,
-        )
-    except (FileNotFoundError, ValueError) as err:
-        print(f"{p.prog}: error: {err}", file=sys.stderr)
-        return 2
+PROG = "python -m deltaloco.analysis.gradients"
+
+
+def _gradients(cfg: DictConfig) -> None:
+    out = new_output(cfg.out)
+    report = analyse(**checkpoint_options(cfg), learning_rates=[float(x) for x in cfg.lr])
     print(render(report))
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        with open(args.out, "x") as f:
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "x") as f:
             json.dump(report, f, indent=2)
-    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m deltaloco.analysis.gradients run=... [key=value ...]`` (conf/analysis/gradients.yaml)."""
+    return run_tool(PROG, "analysis/gradients", _gradients, argv, doc=__doc__)
 
 
 if __name__ == "__main__":

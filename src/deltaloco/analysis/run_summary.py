@@ -1,25 +1,26 @@
-"""``python -m deltaloco.analysis.run_summary <run dir> --out results/runs/<name>``: publish one run.
+"""``python -m deltaloco.analysis.run_summary run=<run dir> out=results/runs/<name>``: publish one run.
 
 Writes, from the run directory alone (nothing is typed in): ``summary.json`` (iterations, env steps, wall
 time, card, commit, final mean stage and success rate per terrain, the observation normaliser's largest
 std per proprioceptive term at the latest checkpoint), a copy of ``metrics.csv`` and
 ``config.yaml``, and ``learning_curve.png`` (mean curriculum stage and success EMA per terrain vs
-iterations and vs env steps). Refuses to overwrite an existing summary unless ``--force``.
+iterations and vs env steps). Refuses to overwrite an existing summary unless ``force=true``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import shutil
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
+from omegaconf import DictConfig
 
 from deltaloco.analysis.runs import load_metrics
+from deltaloco.cli import run_tool
+from deltaloco.config import UsageError
 from deltaloco.plotting import pyplot, save
 from deltaloco.rundir import RECORD_FILES, RunDir, read_checkpoint
 
@@ -138,34 +139,23 @@ def learning_curve(metrics: pd.DataFrame, out: Path, *, title: str, success_rati
     return save(fig, out, dpi=110)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m deltaloco.analysis.run_summary", description=__doc__)
-    ap.add_argument("run_dir", type=Path)
-    ap.add_argument("--out", type=Path, required=True, help="e.g. results/runs/<name>")
-    ap.add_argument("--command", help="the command that produced the run, recorded in summary.json")
-    ap.add_argument("--force", action="store_true", help="replace an existing summary in --out")
-    args = ap.parse_args(argv)
-    run_dir: Path = args.run_dir
+PROG = "python -m deltaloco.analysis.run_summary"
+
+
+def _run_summary(cfg: DictConfig) -> None:
+    run_dir, out = Path(cfg.run), Path(cfg.out)
     run = RunDir(run_dir)
     if not run.has_metrics():
-        print(f"{ap.prog}: error: {run_dir} is not a run directory (no metrics.csv)", file=sys.stderr)
-        return 2
-    if (args.out / "summary.json").exists() and not args.force:
-        print(
-            f"{ap.prog}: error: {args.out}/summary.json exists; pass --force to replace it", file=sys.stderr
-        )
-        return 2
-    try:
-        summary = summarise(run_dir)
-    except ValueError as err:  # a checkpoint or status.json that does not load
-        print(f"{ap.prog}: error: {err}", file=sys.stderr)
-        return 2
-    args.out.mkdir(parents=True, exist_ok=True)
-    if args.command:
-        summary["command"] = args.command
+        raise UsageError(f"{run_dir} is not a run directory (no metrics.csv)")
+    if (out / "summary.json").exists() and not cfg.force:
+        raise UsageError(f"{out}/summary.json exists; pass force=true to replace it")
+    summary = summarise(run_dir)  # a checkpoint or status.json that does not load: a ValueError, one line
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.command:
+        summary["command"] = str(cfg.command)
     for name in RECORD_FILES:
         if (run_dir / name).is_file():
-            shutil.copyfile(run_dir / name, args.out / name)
+            shutil.copyfile(run_dir / name, out / name)
     metrics = load_metrics(run_dir)
     title = f"{summary['run']} on {summary['card']} (commit {str(summary['commit'])[:10]})"
     ratio = 0.8
@@ -173,13 +163,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         from omegaconf import OmegaConf
 
         ratio = float(OmegaConf.select(run.config(), "curriculum.success_ratio", default=0.8))
-    learning_curve(metrics, args.out / "learning_curve.png", title=title, success_ratio=ratio)
+    learning_curve(metrics, out / "learning_curve.png", title=title, success_ratio=ratio)
     text = json.dumps(
         summary, indent=2, default=lambda v: None if isinstance(v, float) and math.isnan(v) else v
     )
-    (args.out / "summary.json").write_text(text + "\n")
-    print(f"run_summary: wrote {args.out}/summary.json, metrics.csv, learning_curve.png")
-    return 0
+    (out / "summary.json").write_text(text + "\n")
+    print(f"run_summary: wrote {out}/summary.json, metrics.csv, learning_curve.png")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m deltaloco.analysis.run_summary run=... out=...`` (conf/analysis/run_summary.yaml)."""
+    return run_tool(PROG, "analysis/run_summary", _run_summary, argv, doc=__doc__)
 
 
 if __name__ == "__main__":
