@@ -122,21 +122,15 @@ def run_tool(
 ) -> int:
     """``main()`` of a tool: compose ``conf/<config_name>.yaml`` with ``argv`` and run ``task(cfg)``.
 
-    ``-h``/``--help`` prints ``doc`` and the composed config. Bad input (UsageError, or the ValueError /
+    ``-h``/``--help`` prints ``doc`` and the root config file (its keys, defaults and comments). Bad input (UsageError, or the ValueError /
     FileNotFoundError of a bad value or path) prints one line and returns 2; Ctrl-C returns 130.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if any(a in ("-h", "--help") for a in argv):
-            from hydra import compose, initialize_config_dir
-            from hydra.core.global_hydra import GlobalHydra
-
-            GlobalHydra.instance().clear()
-            with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-                cfg = compose(config_name=config_name)
-            GlobalHydra.instance().clear()
+            text = (conf_dir() / f"{config_name}.yaml").read_text(encoding="utf-8")
             print(f"usage: {prog} [key=value ...]\n\n{(doc or '').strip()}\n\nconf/{config_name}.yaml:\n")
-            print(OmegaConf.to_yaml(cfg).rstrip())
+            print(text.rstrip())
             return 0
         rc = task(compose_tool(config_name, argv))
         return int(rc or 0)
