@@ -46,7 +46,10 @@ def test_missing_or_incomplete_run_dir_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(FileNotFoundError, match="no such run directory"):
         resolve_checkpoint(tmp_path / "nope")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(FileNotFoundError, match="no checkpoints"):
+    with pytest.raises(FileNotFoundError, match=r"not a run directory \(no config.yaml\)"):
+        resolve_checkpoint(tmp_path / "empty")
+    (tmp_path / "empty" / "config.yaml").write_text("seed: 0\n")
+    with pytest.raises(FileNotFoundError, match="no checkpoints/model_<it>.pt"):
         resolve_checkpoint(tmp_path / "empty")
     assert main([f"run={tmp_path / 'nope'}"]) == 2
     assert "no such run directory" in capsys.readouterr().err

@@ -16,7 +16,6 @@ import contextlib
 import io
 import math
 import random
-import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -33,8 +32,7 @@ from deltaloco.evaluation.attention import (
     world_to_map,
 )
 from deltaloco.obs_layout import SUCCESS_DISTANCE
-
-_CKPT = re.compile(r"^model_(\d+)\.pt$")
+from deltaloco.rundir import RunDir
 
 
 @dataclass(frozen=True)
@@ -47,45 +45,15 @@ class CheckpointRef:
 
 
 def resolve_checkpoint(target: str | Path, *, iteration: int | None = None) -> CheckpointRef:
-    """A run directory (its latest checkpoint, or ``iteration``'s) or a ``model_<it>.pt`` file.
+    """A run directory (its latest checkpoint, or ``iteration``'s) or a ``model_<it>.pt`` file of one
+    (:meth:`deltaloco.rundir.RunDir.locate`).
 
     Raises:
         FileNotFoundError: the path, the run's ``config.yaml`` or the checkpoint does not exist.
         ValueError: a file that is not named ``model_<it>.pt``.
     """
-    p = Path(target).expanduser().resolve()
-    if not p.exists():
-        raise FileNotFoundError(f"{target}: no such run directory or checkpoint file")
-    if p.is_file():
-        m = _CKPT.match(p.name)
-        if m is None:
-            raise ValueError(f"{target}: a checkpoint file must be named model_<iteration>.pt")
-        run_dir = p.parent.parent if p.parent.name == "checkpoints" else p.parent
-        ref = CheckpointRef(run_dir=run_dir, path=p, iteration=int(m.group(1)))
-    else:
-        run_dir = p
-        found = sorted(
-            (int(m.group(1)), f)
-            for f in (p / "checkpoints").glob("model_*.pt")
-            if (m := _CKPT.match(f.name)) is not None
-        )
-        if not found:
-            raise FileNotFoundError(
-                f"{target}: no checkpoints/model_<iteration>.pt (is this a deltaloco.train run directory?)"
-            )
-        if iteration is None:
-            it, f = found[-1]
-        else:
-            match = [(i, f) for i, f in found if i == iteration]
-            if not match:
-                raise FileNotFoundError(
-                    f"{target}: no checkpoint of iteration {iteration}; valid: {[i for i, _ in found]}"
-                )
-            it, f = match[0]
-        ref = CheckpointRef(run_dir=run_dir, path=f, iteration=it)
-    if not (ref.run_dir / "config.yaml").is_file():
-        raise FileNotFoundError(f"{ref.run_dir}: not a run directory (no config.yaml)")
-    return ref
+    run, ckpt = RunDir.locate(target, iteration=iteration)
+    return CheckpointRef(run_dir=run.path, path=ckpt.path, iteration=ckpt.iteration)
 
 
 def load_actor(cfg: Any, checkpoint: Path, env: Any, device: str) -> torch.nn.Module:
