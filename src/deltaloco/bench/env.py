@@ -35,6 +35,7 @@ from pathlib import Path
 
 import torch
 
+from deltaloco.obs_layout import MapSpec
 from deltaloco.provenance import device_name, git_commit
 
 MODES = ("off", "physics", "step")
@@ -308,10 +309,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     maps = []
     for m in args.map:
         try:
-            h, w = (int(v) for v in m.lower().split("x"))
-        except ValueError:
-            raise SystemExit(f"--map takes HxW sizes like 26x16 or 41x25, got {m!r}") from None
-        maps.append((h, w))
+            spec = MapSpec.parse(m.lower())
+        except ValueError as err:
+            raise SystemExit(f"--map: {err}") from None
+        maps.append((spec.rows, spec.cols))
     isolate = args.isolate if args.isolate != "auto" else ("yes" if device.startswith("cuda") else "no")
     commit, card = git_commit(), device_name(device)
     command = "python -m deltaloco.bench env " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))

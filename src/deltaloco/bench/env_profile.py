@@ -30,6 +30,7 @@ from pathlib import Path
 import torch
 
 from deltaloco.bench import provenance
+from deltaloco.obs_layout import MapSpec
 
 
 def _sync(device: torch.device) -> None:
@@ -184,8 +185,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     from deltaloco.envs.step_profile import STEP_PARTS, StepCounter
 
     device = resolve_device(args.device)
-    h, w = (int(v) for v in args.map.lower().split("x"))
-    cfg = compose([f"map.rows={h}", f"map.cols={w}", "env.cuda_graph=off", *args.overrides])
+    spec = MapSpec.parse(args.map.lower())
+    cfg = compose([f"map.rows={spec.rows}", f"map.cols={spec.cols}", "env.cuda_graph=off", *args.overrides])
     t0 = time.perf_counter()
     env = make_env(cfg, device, num_envs=args.num_envs)
     build_s = time.perf_counter() - t0

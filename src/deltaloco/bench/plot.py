@@ -15,14 +15,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from deltaloco.obs_layout import MapSpec
 from deltaloco.plotting import pyplot, save
 
 ENV_TARGETS = {4096: 300_000, 8192: 500_000}  # env-steps/s at that many envs (issue 42, one H100 or H200)
 
 
 def _cells(map_tag: str) -> int:
-    h, w = (int(v) for v in map_tag.split("x"))
-    return h * w
+    return MapSpec.parse(map_tag).cells
 
 
 def _provenance(rows: list[dict], device_key: str) -> str:

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from deltaloco.bench import provenance
+from deltaloco.obs_layout import MapSpec
 
 QUANTITIES = (
     ("contacts_per_env", "contacts / env (pool)"),
@@ -92,8 +93,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     from deltaloco.envs import make_env
 
     device = resolve_device(args.device)
-    h, w = (int(v) for v in args.map.lower().split("x"))
-    cfg = compose([f"map.rows={h}", f"map.cols={w}", *args.overrides])
+    spec = MapSpec.parse(args.map.lower())
+    cfg = compose([f"map.rows={spec.rows}", f"map.cols={spec.cols}", *args.overrides])
     torch.manual_seed(args.seed)
     env = make_env(cfg, device, num_envs=args.num_envs)
     d = env.sim.solver.mjw_data
