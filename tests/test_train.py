@@ -319,7 +319,7 @@ def test_a_resumed_run_takes_the_sampler_of_the_resuming_command():
     stored = OmegaConf.create(OmegaConf.to_container(compose(["encoder=delta_no_scout"]), resolve=True))
     command = compose(["encoder.sampler=fused"])
     resumed = with_invocation_options(stored, command)
-    assert resumed.encoder.sampler == "fused" and stored.encoder.sampler == "reference"  # stored untouched
+    assert resumed.encoder.sampler == "fused" and stored.encoder.sampler == "auto"  # stored untouched
     for model in ("actor", "critic"):
         assert resumed.train.runner[model].encoder_cfg.sampler == "fused"
     assert resumed.encoder.scout_refinement is False  # everything else stays the run's

@@ -86,6 +86,18 @@ def test_encoder_keys_apply_only_where_the_encoder_takes_them():
         "encoder.sampler=fused",
         "train.compile=reduce-overhead",
     )
+    # "reference" sets every execution option an encoder has to its reference; one it lacks is itself
+    ref = parse_variant("reference")
+    cfgs = {e: variant_config(e, MapSpec(8, 6), "cpu", ref) for e in ("delta", "ame", "mlp")}
+    assert all(why == "" for _, why in cfgs.values())
+    assert cfgs["delta"][0].encoder.sampler == "reference" and "attention" not in cfgs["delta"][0].encoder
+    assert cfgs["ame"][0].encoder.attention == "reference" and "sampler" not in cfgs["ame"][0].encoder
+    lean, _ = variant_config("delta", MapSpec(8, 6), "cpu", parse_variant("lean"))
+    assert lean.encoder.sampler == "auto"  # the default is not the reference
+    assert variant_config("ame", MapSpec(8, 6), "cpu", parse_variant("f:encoder.sampler=fused")) == (
+        None,
+        "n/a: AmeEncoder takes no 'sampler'",
+    )
     only = parse_variant("graphs@delta,26x16")
     assert (only.encoders, only.maps) == (("delta",), ("26x16",))
     assert variant_config("delta", MapSpec(41, 25), "cpu", only) == (None, "n/a: graphs is for 26x16")

@@ -24,6 +24,7 @@ reference_seed: 0
 scout_refinement: true
 adaptive_patch: true
 deformable: true
-# How the map is sampled: reference (grid_sample; exports) or fused (warp kernels, same function;
-# docs/encoders.md). Inherited by the ablations; a resumed run takes it from the resuming command.
-sampler: reference
+# How the map is sampled: reference (grid_sample; exports), fused (warp kernels, the same function;
+# docs/encoders.md) or auto (fused on cuda, reference elsewhere). Inherited by the ablations; a resumed
+# run takes it from the resuming command.
+sampler: auto

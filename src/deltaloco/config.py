@@ -139,8 +139,18 @@ ENCODER_NODES = ("encoder", "train.runner.actor.encoder_cfg", "train.runner.crit
 
 ENCODER_EXECUTION_KEYS = ("sampler", "attention")
 """Encoder options that choose how an encoder computes, not what (DELTA's ``sampler``, AME's
-``attention``: ``reference`` or ``fused``; same parameters, checkpoints and function): they never tell
-two ``conf/encoder`` options apart, and a resumed run takes them from the resuming command."""
+``attention``: ``reference`` or ``fused``, DELTA's sampler also ``auto``; same parameters, checkpoints and
+function): they never tell two ``conf/encoder`` options apart, and a resumed run takes them from the
+resuming command."""
+
+
+def resolve_execution(value: str, device: object) -> str:
+    """An execution option's value on ``device`` (a ``torch.device`` or its name): ``auto`` is ``fused`` on
+    cuda and ``reference`` elsewhere; any other value is returned unchanged."""
+    if value != "auto":
+        return value
+    return "fused" if str(device).startswith("cuda") else "reference"
+
 
 INVOCATION_KEYS = (
     "resume",

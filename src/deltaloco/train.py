@@ -42,6 +42,7 @@ from deltaloco.config import (
     ENCODER_EXECUTION_KEYS,
     UsageError,
     conf_dir,
+    resolve_execution,
     rsl_rl_config,
     usable_device,
 )
@@ -371,9 +372,9 @@ def _open_records(
             or (call.cuda_graph if call.cuda_graph is not None else cfg.env.get("cuda_graph"))
         ),
     }
-    for key in ENCODER_EXECUTION_KEYS:  # iteration times depend on them
+    for key in ENCODER_EXECUTION_KEYS:  # iteration times depend on them ("auto" resolved)
         if OmegaConf.select(cfg, f"encoder.{key}") is not None:
-            here[key] = str(cfg.encoder[key])
+            here[key] = resolve_execution(str(cfg.encoder[key]), device)
     record_segment(status, first_iteration=max(ckpt_it + 1, 0), fields=here)
     status.update(run_name=run.name, pid=os.getpid(), **here)
     run.write_status(status)

@@ -127,7 +127,7 @@ def check_train_config(cfg: DictConfig, *, choices: Mapping[str, str] | None = N
     check_positive(cfg, "map.length_x", unit=" [m]")
     check_positive(cfg, "map.length_y", unit=" [m]")
     # the encoders' execution options (how, not what, they compute; deltaloco.config.ENCODER_EXECUTION_KEYS)
-    check_choice(cfg, "encoder.sampler", tuple(sorted(SAMPLERS)), nullable=True)
+    check_choice(cfg, "encoder.sampler", ("auto", *sorted(SAMPLERS)), nullable=True)
     check_choice(cfg, "encoder.attention", tuple(ATTENTIONS), nullable=True)
     check_encoder_fits_map(cfg, (choices or {}).get("encoder"))
     check_int(cfg, "train.max_iterations", minimum=1)

@@ -9,6 +9,7 @@ import torch
 from test_delta_encoder import randomise_offset_heads
 
 from deltaloco import flops
+from deltaloco.config import resolve_execution
 from deltaloco.flops import count_flops
 from deltaloco.models.common import instantiate_encoder
 from deltaloco.models.delta import SAMPLERS, DeltaEncoder
@@ -165,6 +166,8 @@ def fresh_inputs(spec, batch, seed):
 def encoder_pair(name, spec, seed=0):
     torch.manual_seed(seed)
     ref = instantiate_encoder(encoder_config(name), spec)
+    assert ref.sampler == "auto"  # the config's default: the reference on the CPU
+    ref.sampler = "reference"
     randomise_offset_heads(ref, scale=1.0)  # locations move (and clamp against the bound)
     fused = copy.deepcopy(ref)
     fused.sampler = "fused"
@@ -274,7 +277,9 @@ def test_delta_flops_stay_the_papers_under_the_fused_sampler():
 
 
 def test_sampler_is_validated_and_export_copies_use_the_reference():
-    with pytest.raises(ValueError, match=r"unknown sampler 'warp'; valid values: \['fused', 'reference'\]"):
+    with pytest.raises(
+        ValueError, match=r"unknown sampler 'warp'; valid values: \['auto', 'fused', 'reference'\]"
+    ):
         DeltaEncoder(**GEO, sampler="warp")
     enc = DeltaEncoder(**GEO, sampler="fused")
     with pytest.raises(ValueError, match="valid values"):
@@ -283,6 +288,26 @@ def test_sampler_is_validated_and_export_copies_use_the_reference():
     exported = enc.for_export()
     assert exported.sampler == "reference" and enc.sampler == "fused" and exported is not enc
     assert sorted(SAMPLERS) == ["fused", "reference"]
+
+
+def test_auto_sampler_is_the_reference_on_the_cpu_and_fused_on_cuda():
+    torch.manual_seed(0)
+    auto = DeltaEncoder(**GEO, num_layers=2)
+    assert auto.sampler == "auto"
+    ref = copy.deepcopy(auto)
+    ref.sampler = "reference"
+    proprio, elevation_map = fresh_inputs(named_map("std"), batch=3, seed=5)
+    # on the CPU: the reference path itself, bit for bit
+    torch.testing.assert_close(auto(proprio, elevation_map), ref(proprio, elevation_map), rtol=0, atol=0)
+    assert [resolve_execution("auto", d) for d in ("cpu", "cuda", torch.device("cuda", 1))] == [
+        "reference",
+        "fused",
+        "fused",
+    ]
+    assert (
+        resolve_execution("reference", "cuda") == "reference" and resolve_execution("fused", "cpu") == "fused"
+    )
+    assert auto.for_export().sampler == "reference"
 
 
 def test_fused_sampler_traces_under_compile():

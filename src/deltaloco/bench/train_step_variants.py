@@ -10,13 +10,14 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from deltaloco.config import compose
+from deltaloco.config import ENCODER_EXECUTION_KEYS, compose
 from deltaloco.obs_layout import MapSpec
 
 VARIANTS: dict[str, tuple[str, ...]] = {
     "reference": (
         "train.runner.algorithm.batch_buffers=false",
         "train.runner.algorithm.joint_encoder_pass=false",
+        *(f"encoder.{key}=reference" for key in ENCODER_EXECUTION_KEYS),
     ),
     "lean": (),
     "compiled": ("train.compile=default",),
@@ -31,7 +32,8 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "fixed_lr": ("train.runner.algorithm.schedule=fixed",),
 }
 """Named variants: config overrides. ``reference`` is the update as it was before the speed options
-(per-field batch copies, two encoder calls); ``lean`` the defaults; the others add one option to the
+(per-field batch copies, two encoder calls, every encoder execution option at ``reference``: an encoder
+without such an option runs unchanged); ``lean`` the defaults (DELTA's ``sampler=auto``: fused on cuda); the others add one option to the
 defaults: ``compiled_whole`` is rsl-rl's own ``torch_compile_mode`` (``torch.compile`` of the whole actor
 and critic modules; rsl-rl refuses the CUDA-graph modes for it), ``fixed_lr`` changes the maths (a
 diagnostic for the cost of rsl-rl's adaptive-KL sync)."""
@@ -117,6 +119,8 @@ def variant_config(
         if key.startswith("encoder."):
             name = key.split(".", 1)[1].split(".")[0]
             if takes is not None and name not in takes:
+                if name in ENCODER_EXECUTION_KEYS and value == "reference":
+                    continue  # the reference of an option the encoder does not have: itself
                 return None, f"n/a: {cfg.encoder._target_.rsplit('.', 1)[-1]} takes no {name!r}"
         elif OmegaConf.select(cfg, key, default=_MISSING) is _MISSING and not add:
             parent = key.rsplit(".", 1)[0] if "." in key else ""

@@ -10,8 +10,9 @@ are listed, with reasons, in docs/encoders.md.
 
 How the map is sampled is chosen by ``sampler`` from :data:`SAMPLERS`: ``reference`` (``grid_sample``,
 :mod:`deltaloco.models.patch_sampling`) or ``fused`` (one warp kernel per sampling call,
-:mod:`deltaloco.models.fused_sampling`, plus fewer kernels around it). Both compute the same function
-with the same parameters and buffers; only the reference exports (:meth:`DeltaEncoder.for_export`).
+:mod:`deltaloco.models.fused_sampling`, plus fewer kernels around it), or ``auto`` (the default: fused
+for a map on cuda, the reference elsewhere, decided per call). Both compute the same function with the
+same parameters and buffers; only the reference exports (:meth:`DeltaEncoder.for_export`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from deltaloco.config import resolve_execution
 from deltaloco.models.common import RMS_EPS, check_hidden, check_positive_int, choose, mlp, rms_norm
 from deltaloco.models.fused_sampling import fused_patch_inputs
 from deltaloco.models.map_norm import normalize_map
@@ -319,9 +321,9 @@ class DeltaEncoder(nn.Module):
     ``deformable=False`` (fixed sampling at ``b(r_0)`` in every layer; requires
     ``scout_refinement=False``, since a scout refinement is itself a deformation).
 
-    ``sampler`` (:data:`SAMPLERS`): ``reference`` or ``fused``; it changes how the forward pass is
-    computed, not what (same parameters, buffers and ``state_dict``; switch it any time by assigning
-    :attr:`sampler`). The fused sampler gives no gradient w.r.t. the elevation map.
+    ``sampler`` (:data:`SAMPLERS` or ``auto``: fused on cuda, reference elsewhere); it changes how the
+    forward pass is computed, not what (same parameters, buffers and ``state_dict``; switch it any time by
+    assigning :attr:`sampler`). The fused sampler gives no gradient w.r.t. the elevation map.
     """
 
     def __init__(
@@ -353,7 +355,7 @@ class DeltaEncoder(nn.Module):
         scout_refinement: bool = True,
         adaptive_patch: bool = True,
         deformable: bool = True,
-        sampler: str = "reference",
+        sampler: str = "auto",
     ) -> None:
         super().__init__()
         self.sampler = sampler
@@ -467,12 +469,13 @@ class DeltaEncoder(nn.Module):
 
     @property
     def sampler(self) -> str:
-        """The :data:`SAMPLERS` name in use; assignable (validated)."""
+        """The :data:`SAMPLERS` name in use, or ``auto``; assignable (validated)."""
         return self._sampler_name
 
     @sampler.setter
     def sampler(self, value: str) -> None:
-        self._path = choose("sampler", value, SAMPLERS)
+        # None: "auto", resolved per call on the map's device (deltaloco.config.resolve_execution)
+        self._path = choose("sampler", value, {**SAMPLERS, "auto": None})
         self._sampler_name = value
 
     def for_export(self) -> DeltaEncoder:
@@ -509,7 +512,7 @@ class DeltaEncoder(nn.Module):
         unless it is None (the training path builds no info)."""
         g = self.geometry
         g.check(proprio, elevation_map)
-        path = self._path
+        path = self._path or SAMPLERS[resolve_execution("auto", elevation_map.device)]
         b, n = proprio.shape[0], self.num_heads * self.num_points
         grid = path.read(normalize_map(elevation_map))
         query = self.query(proprio)
