@@ -9,6 +9,7 @@ set -euo pipefail
 src=$1 dest=$2 cmd=$3
 [[ -d $src/timing ]] || { echo "no timing/ under $src" >&2; exit 2; }
 mkdir -p "$dest"
+shopt -s nullglob
 for d in "$src"/timing/*/; do
   name=$(basename "$d")
   [[ -e $dest/$name ]] && { echo "ingest_timing: $dest/$name exists; refusing to overwrite it" >&2; exit 2; }
@@ -17,5 +18,18 @@ for d in "$src"/timing/*/; do
   name=$(basename "$d")
   python tools/gpu/runs.py copy-records "$d" "$dest/$name" > /dev/null
   echo "- \`$name\`: $(python tools/gpu/runs.py describe "$dest/$name"); command: \`$cmd\`" >> "$dest/README.md"
+done
+# an arm that failed before its first iteration has only its log (session.sh timing): its last error line
+# goes into the README, the log beside it as <name>.failed.log
+shopt -s nullglob
+for log in "$src"/timing/*.log; do
+  name=$(basename "$log" .log)
+  [[ -d $src/timing/$name ]] && continue
+  [[ -e $dest/$name.failed.log ]] && { echo "ingest_timing: $dest/$name.failed.log exists; refusing" >&2; exit 2; }
+  cp "$log" "$dest/$name.failed.log"
+  why=$(grep -E "Error" "$log" | tail -1 | cut -c1-300 || true)
+  [[ -n $why ]] || why=$(grep -E "failed" "$log" | tail -1 | cut -c1-300 || true)
+  echo "- \`$name\`: no run (failed before its first iteration): ${why:-see $name.failed.log}; command: \`$cmd\`" \
+    >> "$dest/README.md"
 done
 echo "ingest_timing: $(ls -d "$dest"/*/ | wc -l) runs in $dest"

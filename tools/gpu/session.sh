@@ -87,6 +87,7 @@ elif [[ $mode == profile || $mode == probe ]]; then
 elif [[ $mode == timing ]]; then
   nvidia-smi -L
   envs=${TIMING_ENVS:-4096} seed=${TIMING_SEED:-0}
+  mkdir -p "$out/timing"
   for arm in ${TIMING_ARMS:-ame:std delta:std ame:high delta:high}; do
     enc=${arm%%:*} map=${arm##*:}
     name=timing-$enc-$map-${envs}env-s$seed
@@ -97,7 +98,12 @@ elif [[ $mode == timing ]]; then
       env.cuda_graph="${TIMING_GRAPH:-physics}" "${extra[@]}" \
       seed="$seed" train.runs_dir=runs/gpu-timing train.run_name="$name" \
       train.max_iterations="${TIMING_ITERS:-12}" train.max_wall_s="$train_s" train.eval_interval=100000 \
-      train.runner.save_interval=100000 train.print_every=1 "${@:4}" 2>&1 | grep -v "^Module" | tail -4
+      train.runner.save_interval=100000 train.print_every=1 "${@:4}" 2>&1 | grep -v "^Module" \
+      > "$out/timing/$name.log"
+    tail -4 "$out/timing/$name.log"
+    # a run that failed before its first iteration leaves no folder (deltaloco.train removes it): its log
+    # (kept beside the runs, outside any run folder) says why
+    [[ -d runs/gpu-timing/$name ]] || { echo "$name: no run folder; see $out/timing/$name.log"; continue; }
     mkdir -p "$out/timing/$name"
     for f in metrics.csv status.json config.yaml; do cp "runs/gpu-timing/$name/$f" "$out/timing/$name/"; done
   done
