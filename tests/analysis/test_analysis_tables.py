@@ -31,6 +31,14 @@ def test_sim_cells_hand_computed(runs_root):
     assert (it.mean, it.n) == (225.0, 2) and it.std == pytest.approx(25 * math.sqrt(2))
     hours = t.cell("DELTA", "hours_to_90")  # 400 s and 1000 s of non-evaluation training time
     assert hours.mean == pytest.approx((400 + 1000) / 2 / 3600)
+    # env steps logged with the 200th and 250th iterations (the fixture logs 4096 per 0-based index)
+    steps = t.cell("DELTA", "steps_to_90")
+    assert (steps.n, steps.mean) == (2, pytest.approx((199 + 249) * 4096 / 2 / 1e6))
+    equivalent = t.cell("DELTA", "paper_iters_to_90")
+    assert equivalent.mean == pytest.approx((199 + 249) * 4096 / 2 / 80_000)
+    assert equivalent.paper.mean == 2210 and steps.paper.mean == pytest.approx(2210 * 0.08)
+    assert steps.paper.std == pytest.approx(160 * 0.08)
+    assert any("ASSUMING each of the paper's iterations" in f for f in t.footnotes)
     assert t.cell("DELTA", "overall_avg").paper.mean == paper.SIM["DELTA"]["overall_avg"].mean
 
 
@@ -49,6 +57,9 @@ def test_nc_when_never_converged(runs_root):
     t = build_sim(load_runs(runs_root))
     cell = t.cell("AME", "iters_to_90")
     assert cell.text == "N/C" and cell.display().startswith("N/C (n=1)")
+    for col in ("steps_to_90", "paper_iters_to_90", "hours_to_90"):
+        assert t.cell("AME", col).display().startswith("N/C (n=1)")
+    assert t.cell("AME", "paper_iters_to_90").paper_display() == "8,890 ± 1,475"
     assert any("within 300 iterations" in t.footnotes[i - 1] for i in cell.notes)
     # AME has no evals/: its SR comes from metrics.csv, and the footnote says so.
     sr = t.cell("AME", "gaps")

@@ -168,6 +168,15 @@ def training_time_until(metrics: pd.DataFrame, iteration: int) -> float:
     return total
 
 
+def env_steps_until(metrics: pd.DataFrame, iteration: int) -> float:
+    """Env steps collected in the first ``iteration`` iterations trained (the ``env_steps`` logged with the
+    ``iteration``-th one; NaN where the column or that row is missing)."""
+    if "env_steps" not in metrics.columns:
+        return float("nan")
+    row = metrics.loc[trained(metrics["iteration"]) == iteration, "env_steps"].dropna()
+    return float(row.iloc[-1]) if len(row) else float("nan")
+
+
 def episode_weighted(rows: pd.DataFrame, column: str) -> float:
     """Mean of ``column`` over eval seeds weighted by ``episodes`` (= pooled over all episodes)."""
     r = rows[["episodes", column]].dropna()

@@ -88,6 +88,23 @@ SIM: dict[str, dict[str, PaperValue]] = {
 # (excluding evaluation and checkpointing). AME's is not printed (only the 9.9x ratio).
 SIM_HOURS_TO_90: dict[str, PaperValue] = {"DELTA": _v(5.06, 0.33)}
 
+PAPER_ENV_STEPS_PER_ITERATION = 200 * 400
+"""Env steps of one of the paper's PPO iterations, ASSUMED: its 200 envs x one 4-s episode at 100 Hz. The
+paper states the env count and episode length but not its rollout length, so iteration counts of runs
+with other rollouts are compared through env steps / this number (the tables say so)."""
+
+
+def _per_iteration(value: PaperValue, factor: float) -> PaperValue:
+    if value.mean is None:
+        return value
+    return _v(value.mean * factor, None if value.std is None else value.std * factor)
+
+
+# The paper's iterations to 90% as env steps [M] under PAPER_ENV_STEPS_PER_ITERATION (derived, not printed).
+SIM_STEPS_TO_90: dict[str, PaperValue] = {
+    label: _per_iteration(v["iters_to_90"], PAPER_ENV_STEPS_PER_ITERATION / 1e6) for label, v in SIM.items()
+}
+
 # tab:fine — Stepping-stone SR [%] under the fine-grained curriculum; keys (encoder, map tag).
 FINE: dict[tuple[str, str], dict[str, PaperValue]] = {
     ("AME", "26x16"): {"standard": _v(97.9), "fine": _v(65.7)},

@@ -171,6 +171,8 @@ def build_sim(runset: RunSet, spec: TableSpec | None = None) -> Table:
         Column("grid_stones", "Grid Stones SR", "%"),
         Column("overall_avg", "Overall avg. SR", "%"),
         Column("iters_to_90", "Iterations to 90% SR"),
+        Column("steps_to_90", "Env steps to 90% SR", "M"),
+        Column("paper_iters_to_90", "Paper-iteration equivalent to 90% SR"),
         Column("hours_to_90", "Training time to 90% SR", "h"),
     ]
     t = Table("sim", "Simulation traversal performance and learning efficiency", "Policy", [], cols)
@@ -189,56 +191,73 @@ def build_sim(runset: RunSet, spec: TableSpec | None = None) -> Table:
         what = _describe(arm, spec.curriculum)
         for key, fn in per.items():
             t.cells[(row, key)] = seed_cell(t, runs, fn, what=what, paper_value=pv.get(key))
-        it_cell, h_cell = iterations_cells(t, runs, what=what)
-        it_cell.paper = pv.get("iters_to_90")
-        h_cell.paper = paper.SIM_HOURS_TO_90.get(arm.label)
-        t.cells[(row, "iters_to_90")] = it_cell
-        t.cells[(row, "hours_to_90")] = h_cell
+        cells = iterations_cells(t, runs, what=what)
+        cells["iters_to_90"].paper = pv.get("iters_to_90")
+        cells["steps_to_90"].paper = paper.SIM_STEPS_TO_90.get(arm.label)
+        cells["paper_iters_to_90"].paper = pv.get("iters_to_90")
+        cells["hours_to_90"].paper = paper.SIM_HOURS_TO_90.get(arm.label)
+        for key, cell in cells.items():
+            t.cells[(row, key)] = cell
     t.note(
         f"SR: stage-10 success rate per training terrain, {LAYOUTS_RULE}, mean ± sample std over training seeds; "
         "continuous avg. over hills/slope/stairs/steps/rough, overall avg. over all 8 terrains. "
         f"Iterations to 90%: first evaluation completing {paper.SR_WINDOW} consecutive evaluations "
-        f"with mean stage-10 SR >= {paper.SR_THRESHOLD:.0%}; N/C: never reached within the logged iterations."
+        f"with mean stage-10 SR >= {paper.SR_THRESHOLD:.0%}; N/C: never reached within the logged iterations. "
+        "Env steps to 90%: the env steps collected until then (our runs differ from the paper's in env count "
+        "and rollout length, so iterations alone do not compare); paper-iteration equivalent: those env steps / "
+        f"{paper.PAPER_ENV_STEPS_PER_ITERATION:,}, ASSUMING each of the paper's iterations is one 400-step "
+        "episode of its 200 envs (the paper does not state its rollout length); the paper's env steps are its "
+        "iterations x that number."
     )
     return t
 
 
-def iterations_cells(table: Table, runs: Sequence[Run], *, what: str) -> tuple[Cell, Cell]:
-    """(iterations to 90% SR, training hours to it) over seeds, with N/C handling.
+def iterations_cells(table: Table, runs: Sequence[Run], *, what: str) -> dict[str, Cell]:
+    """Over seeds, with N/C handling: ``iters_to_90`` (iterations to 90% SR), ``steps_to_90`` (env steps
+    to it [M]), ``paper_iters_to_90`` (those env steps / :data:`paper.PAPER_ENV_STEPS_PER_ITERATION`) and
+    ``hours_to_90`` (training hours to it).
 
     All seeds converged: mean ± std. None converged: "N/C". Some: mean ± std over the converged
-    ones with "[k/n N/C]" appended (the hours cell likewise covers only the converged seeds).
+    ones with "[k/n N/C]" appended (every cell covers only the converged seeds).
     """
-    it_cell, h_cell = Cell(decimals=0), Cell(decimals=2)
+    cells = {
+        "iters_to_90": Cell(decimals=0),
+        "steps_to_90": Cell(decimals=1),
+        "paper_iters_to_90": Cell(decimals=0),
+        "hours_to_90": Cell(decimals=2),
+    }
     if not runs:
         note = table.note(f"no finished run for {what}")
-        it_cell.notes.append(note)
-        h_cell.notes.append(note)
-        return it_cell, h_cell
-    mixed_config_note(table, runs, it_cell, h_cell)
-    iters, hours = [], []
+        for cell in cells.values():
+            cell.notes.append(note)
+        return cells
+    mixed_config_note(table, runs, *cells.values())
+    values: dict[str, list[float]] = {key: [] for key in cells}
     for run in runs:
         it = agg.run_iterations_to_threshold(
             run.metrics, threshold=paper.SR_THRESHOLD, window=paper.SR_WINDOW
         )
         if it is not None:
-            iters.append(it)
-            hours.append(agg.training_time_until(run.metrics, it) / 3600.0)
-    n_nc = len(runs) - len(iters)
+            steps = agg.env_steps_until(run.metrics, it)
+            values["iters_to_90"].append(it)
+            values["steps_to_90"].append(steps / 1e6)
+            values["paper_iters_to_90"].append(steps / paper.PAPER_ENV_STEPS_PER_ITERATION)
+            values["hours_to_90"].append(agg.training_time_until(run.metrics, it) / 3600.0)
+    converged = len(values["iters_to_90"])
+    n_nc = len(runs) - converged
     max_it = max(agg.trained(r.last_iteration) for r in runs if r.last_iteration is not None)
-    if not iters:
-        it_cell.text = h_cell.text = "N/C"
-        it_cell.extra = h_cell.extra = f" (n={len(runs)})"
+    if not converged:
         note = table.note(f"{what}: N/C, criterion not reached within {max_it:,} iterations")
-        it_cell.notes.append(note)
-        h_cell.notes.append(note)
-        return it_cell, h_cell
-    for cell, vals in ((it_cell, iters), (h_cell, hours)):
-        st = agg.seed_stats(vals)
+        for cell in cells.values():
+            cell.text, cell.extra = "N/C", f" (n={len(runs)})"
+            cell.notes.append(note)
+        return cells
+    for key, cell in cells.items():
+        st = agg.seed_stats(values[key])
         cell.mean, cell.std, cell.n = st.mean, st.std, st.n
         if n_nc:
             cell.extra = f" [{n_nc}/{len(runs)} N/C]"
-    return it_cell, h_cell
+    return cells
 
 
 # ---------------------------------------------------------------- tab:fine
