@@ -38,10 +38,28 @@ def test_learning_curves_one_png_per_group(tmp_path):
     assert sorted(p.name for p in paths) == [
         "learning_curves_26x16_standard.csv",
         "learning_curves_26x16_standard.png",
+        "learning_curves_26x16_standard_env_steps.csv",
         "learning_curves_41x25_fine.csv",
         "learning_curves_41x25_fine.png",
+        "learning_curves_41x25_fine_env_steps.csv",
     ]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths if p.suffix == ".png")
+
+
+def test_learning_curves_by_env_steps_pool_seeds_at_equal_env_steps_only(tmp_path):
+    root = tmp_path / "runs"
+    # two seeds on the same grid, and a third whose iterations collect twice the env steps
+    make_run(root, "a", encoder="delta", seed=0, metrics=metrics_frame([0.2, 0.6]))
+    make_run(root, "b", encoder="delta", seed=1, metrics=metrics_frame([0.4, 0.8]))
+    wide = metrics_frame([0.5])
+    make_run(root, "c", encoder="delta", seed=2, metrics=wide.assign(env_steps=wide["env_steps"] * 2))
+    learning_curves(load_runs(root), tmp_path / "fig")
+    steps = pd.read_csv(tmp_path / "fig" / "learning_curves_26x16_standard_env_steps.csv")
+    # the fixture logs 4096 env steps per 0-based iteration index: evaluations after 50 and 100 iterations
+    at = {round(x * 1e6): (m, n) for x, m, n in zip(steps["env_steps_M"], steps["mean"], steps["n"])}
+    assert at == {49 * 4096: (30.0, 2), 99 * 4096: (70.0, 2), 2 * 49 * 4096: (50.0, 1)}
+    by_iteration = pd.read_csv(tmp_path / "fig" / "learning_curves_26x16_standard.csv")
+    assert by_iteration.loc[by_iteration["iteration"] == 50, "n"].item() == 3  # pooled by iteration
 
 
 def _with_curriculum(stages, emas_a, emas_b):
@@ -129,6 +147,7 @@ def test_learning_curves_csv_counts_the_seeds_behind_each_point(tmp_path):
     assert [p.name for p in paths] == [
         "learning_curves_26x16_standard.png",
         "learning_curves_26x16_standard.csv",
+        "learning_curves_26x16_standard_env_steps.csv",
     ]
     table = pd.read_csv(paths[1])
     assert table["n"].tolist() == [2, 2, 1] and table["mean"].tolist() == pytest.approx([30.0, 70.0, 90.0])

@@ -3,7 +3,10 @@ iteration; the mean is solid where every seed has the iteration and dashed where
 is one long seed's curve is not read as n seeds'), one PNG per (map size, curriculum) group of runs:
 
 - ``learning_curves_<map>_<curriculum>.png``: the in-training evaluations' mean stage-10 SR over the
-  training terrains vs iteration (the paper's success rate);
+  training terrains (the paper's success rate) vs iteration and, in a second panel, vs env steps (runs of
+  other env counts or rollouts compare there; the paper's iterations to 90 % marked as env steps under
+  :data:`~deltaloco.analysis.paper.PAPER_ENV_STEPS_PER_ITERATION`), with the numbers of each panel in
+  ``.csv`` and ``_env_steps.csv``;
 - ``training_curves_<map>_<curriculum>.{png,csv}``: what the training itself logs every iteration, the
   curriculum's mean stage and the success EMA (mean over terrains), which move long before a policy
   passes any stage-10 course.
@@ -33,21 +36,31 @@ TRAINING_PANELS = (
 )
 
 
-def _seed_stats(frames: list[pd.DataFrame], column: str) -> pd.DataFrame:
-    """Per iteration over one frame per seed: ``mean``, ``std`` (sample, NaN below 2 seeds) and ``n`` of
-    the finite values of ``column``. Columns ``iteration, mean, std, n``; iterations sorted."""
-    frames = [f[["iteration", column]].dropna() for f in frames]
+def _seed_stats(frames: list[pd.DataFrame], column: str, x: str = "iteration") -> pd.DataFrame:
+    """Per value of ``x`` over one frame per seed: ``mean``, ``std`` (sample, NaN below 2 seeds) and ``n``
+    of the finite values of ``column``. Columns ``<x>, mean, std, n``; sorted by ``x``."""
+    frames = [f[[x, column]].dropna() for f in frames]
     frames = [f for f in frames if not f.empty]
     if not frames:
-        return pd.DataFrame(columns=["iteration", "mean", "std", "n"])
-    g = pd.concat(frames, ignore_index=True).groupby("iteration")[column]
+        return pd.DataFrame(columns=[x, "mean", "std", "n"])
+    g = pd.concat(frames, ignore_index=True).groupby(x)[column]
     out = pd.DataFrame({"mean": g.mean(), "std": g.std(ddof=1), "n": g.count()}).reset_index()
-    return out.sort_values("iteration").reset_index(drop=True)
+    return out.sort_values(x).reset_index(drop=True)
 
 
 def _eval_curves(runs: list[Run]) -> list[pd.DataFrame]:
     """One frame per run: its in-training evaluations' ``iteration, mean_sr`` with ``mean_sr`` in %."""
     return [agg.eval_curve(run.metrics).assign(mean_sr=lambda d: d["mean_sr"] * 100.0) for run in runs]
+
+
+def _with_env_steps(run: Run, curve: pd.DataFrame) -> pd.DataFrame:
+    """``curve`` (iterations trained) with ``env_steps_M``: the env steps [M] logged with each iteration
+    (NaN where the run's metrics have no ``env_steps``)."""
+    m = run.metrics
+    if "env_steps" not in m.columns:
+        return curve.assign(env_steps_M=float("nan"))
+    steps = pd.DataFrame({"iteration": agg.trained(m["iteration"]), "env_steps_M": m["env_steps"] / 1e6})
+    return curve.merge(steps.drop_duplicates("iteration", keep="last"), on="iteration", how="left")
 
 
 def curve_stats(runs: list[Run]) -> pd.DataFrame:
@@ -92,19 +105,21 @@ def seed_coverage(st: pd.DataFrame, seeds: int) -> tuple[pd.Series, pd.Series]:
     return st["mean"].where(full_mask), st["mean"].where(~full_mask | near)
 
 
-def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float, seeds: int) -> bool:
+def _band(
+    ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float, seeds: int, x: str = "iteration"
+) -> bool:
     """One encoder's mean line and ± std band (clipped to [lo, hi]) on ``ax``: solid where all ``seeds``
-    have the iteration, dashed where fewer do. Returns whether a dashed part was drawn."""
+    have the ``x`` value, dashed where fewer do. Returns whether a dashed part was drawn."""
     full, partial = seed_coverage(st, seeds)
     dashed = bool((st["n"] < seeds).any())
     if full.notna().any():
-        ax.plot(st["iteration"], full, color=color, label=label)
+        ax.plot(st[x], full, color=color, label=label)
         label = None
     if dashed:
-        ax.plot(st["iteration"], partial, color=color, linestyle="--", label=label)
+        ax.plot(st[x], partial, color=color, linestyle="--", label=label)
     band = st.dropna(subset=["std"])
     ax.fill_between(
-        band["iteration"],
+        band[x],
         (band["mean"] - band["std"]).clip(lower=lo),
         (band["mean"] + band["std"]).clip(upper=hi),
         color=color,
@@ -114,11 +129,11 @@ def _band(ax, st: pd.DataFrame, color: str, label: str, lo: float, hi: float, se
     return dashed
 
 
-def _thin(ax, frames: list[pd.DataFrame], column: str, color: str) -> None:
+def _thin(ax, frames: list[pd.DataFrame], column: str, color: str, x: str = "iteration") -> None:
     """Each seed's ``column`` as a thin line when there are several, so a seed that ends early shows."""
     if len(frames) > 1:
         for f in frames:
-            ax.plot(f["iteration"], f[column], color=color, linewidth=0.5, alpha=0.4)
+            ax.plot(f[x], f[column], color=color, linewidth=0.5, alpha=0.4)
 
 
 def _write_csv(table: pd.DataFrame, stem: Path) -> Path:
@@ -164,40 +179,67 @@ class _Notes:
 
 
 def learning_curves(runset: RunSet, out_dir: Path) -> list[Path]:
-    """Write ``learning_curves_<map>_<curriculum>.png`` and the plotted numbers beside it as ``.csv``
-    (``encoder, iteration, mean, std, n, note``) into ``out_dir``; returns the paths. As in
-    :func:`training_curves`, several seeds are each drawn thin and the mean is dashed where fewer than all
-    of them have the iteration."""
+    """Write ``learning_curves_<map>_<curriculum>.png`` (SR vs iteration, and vs env steps [M]) and the
+    plotted numbers beside it as ``.csv`` (``encoder, iteration, mean, std, n, note``) and
+    ``_env_steps.csv`` (``encoder, env_steps_M, mean, std, n, note``) into ``out_dir``; returns the paths.
+    As in :func:`training_curves`, several seeds are each drawn thin and the mean is dashed where fewer
+    than all of them have the iteration (on the env-step axis: the same env-step count, so seeds of other
+    env counts or rollouts show as separate dashed points). The env-step panel marks, per encoder the paper
+    reports, its iterations to 90 % as env steps (:data:`paper.PAPER_ENV_STEPS_PER_ITERATION`, assumed)
+    where that lies within 3x the panel's range."""
     plt = pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for (map_tag, curriculum), by_enc in sorted(_group(runset).items()):
-        fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=150, layout="constrained")
+        fig, (ax, ax_steps) = plt.subplots(1, 2, figsize=(10.0, 3.8), dpi=150, layout="constrained")
         notes = _Notes()
-        rows, dashed = [], False
+        rows, step_rows, dashed = [], [], False
         for enc in sorted(by_enc, key=_order_key):
             runs, frames = by_enc[enc], _eval_curves(by_enc[enc])
             st = _seed_stats(frames, "mean_sr")
             if st.empty:
                 continue
-            dashed |= _band(ax, st, _color(enc), notes.label(enc, runs), 0.0, 100.0, len(runs))
-            _thin(ax, frames, "mean_sr", _color(enc))
+            color, label = _color(enc), notes.label(enc, runs)
+            dashed |= _band(ax, st, color, label, 0.0, 100.0, len(runs))
+            _thin(ax, frames, "mean_sr", color)
             rows.append(st.assign(encoder=enc, note=notes.note[enc]))
+            by_steps = [_with_env_steps(r, f) for r, f in zip(runs, frames, strict=True)]
+            st_steps = _seed_stats(by_steps, "mean_sr", x="env_steps_M")
+            if not st_steps.empty:
+                dashed |= _band(ax_steps, st_steps, color, label, 0.0, 100.0, len(runs), x="env_steps_M")
+                _thin(ax_steps, by_steps, "mean_sr", color, x="env_steps_M")
+                step_rows.append(st_steps.assign(encoder=enc, note=notes.note[enc]))
         if not rows:
             plt.close(fig)
             continue
-        ax.axhline(paper.SR_THRESHOLD * 100, color="grey", linestyle=":", linewidth=0.8)
-        ax.set_xlabel("iteration")
-        ax.set_ylabel("mean stage-10 SR (%)")
-        ax.set_ylim(0, 100)
-        ax.set_title(f"Learning curves, map {map_tag}, curriculum {curriculum}")
+        reach = max((float(r["env_steps_M"].max()) for r in step_rows), default=0.0)
+        for enc, value in paper.SIM_STEPS_TO_90.items():
+            if value.mean is not None and enc in by_enc and value.mean <= 3 * reach:
+                ax_steps.axvline(value.mean, color=_color(enc), linestyle=":", linewidth=0.8)
+        for a, xlabel in ((ax, "iteration"), (ax_steps, "env steps (M)")):
+            a.axhline(paper.SR_THRESHOLD * 100, color="grey", linestyle=":", linewidth=0.8)
+            a.set_xlabel(xlabel)
+            a.set_ylabel("mean stage-10 SR (%)")
+            a.set_ylim(0, 100)
+            a.grid(alpha=0.3)
+        marks = ", ".join(
+            f"{enc} {v.mean:,.0f} M" for enc, v in paper.SIM_STEPS_TO_90.items() if v.mean is not None
+        )
+        ax_steps.set_title(
+            f"paper's 90 % at {marks} (assumed {paper.PAPER_ENV_STEPS_PER_ITERATION:,} steps/iteration)",
+            fontsize="small",
+        )
+        fig.suptitle(f"Learning curves, map {map_tag}, curriculum {curriculum}")
         _legend(ax, dashed, "upper left")
-        ax.grid(alpha=0.3)
         notes.draw(fig)
         stem = out_dir / f"learning_curves_{map_tag}_{curriculum}"
         paths.append(save(fig, stem.with_suffix(".png")))
         table = pd.concat(rows, ignore_index=True)[["encoder", "iteration", "mean", "std", "n", "note"]]
         paths.append(_write_csv(table, stem))
+        if step_rows:
+            steps = pd.concat(step_rows, ignore_index=True)
+            columns = ["encoder", "env_steps_M", "mean", "std", "n", "note"]
+            paths.append(_write_csv(steps[columns], stem.with_name(stem.name + "_env_steps")))
     return paths
 
 
