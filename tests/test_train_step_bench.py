@@ -98,6 +98,15 @@ def test_encoder_keys_apply_only_where_the_encoder_takes_them():
         None,
         "n/a: AmeEncoder takes no 'sampler'",
     )
+    assert parse_variant("folded").overrides == ("encoder.attention=folded",)
+    cfg, why = variant_config("ame", MapSpec(8, 6), "cpu", parse_variant("folded"))
+    assert why == "" and cfg.encoder.attention == "folded"
+    cfg, _ = variant_config("ame", MapSpec(8, 6), "cpu", parse_variant("f:reference,folded"))
+    assert cfg.encoder.attention == "folded"  # after the reference's encoder.attention=reference
+    assert variant_config("delta", MapSpec(8, 6), "cpu", parse_variant("folded")) == (
+        None,
+        "n/a: DeltaEncoder takes no 'attention'",
+    )
     only = parse_variant("graphs@delta,26x16")
     assert (only.encoders, only.maps) == (("delta",), ("26x16",))
     assert variant_config("delta", MapSpec(41, 25), "cpu", only) == (None, "n/a: graphs is for 26x16")

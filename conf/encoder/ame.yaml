@@ -6,6 +6,7 @@ num_heads: 16
 cnn_channels: [16]
 kernel_size: 5
 activation: elu
-# How the training forward computes the attention: reference (einsums; exports) or fused (one K/V
-# product + scaled_dot_product_attention, the same function to rounding; docs/encoders.md).
+# How the training forward computes the attention, the same function to rounding (docs/encoders.md):
+# reference (einsums; exports), fused (one K/V product + scaled_dot_product_attention) or folded
+# (no keys or values: the query folded through W_k, the weights pool the tokens, then W_v).
 attention: reference

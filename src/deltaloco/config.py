@@ -138,10 +138,10 @@ ENCODER_NODES = ("encoder", "train.runner.actor.encoder_cfg", "train.runner.crit
 """Where a composed run config holds the encoder's options."""
 
 ENCODER_EXECUTION_KEYS = ("sampler", "attention")
-"""Encoder options that choose how an encoder computes, not what (DELTA's ``sampler``, AME's
-``attention``: ``reference`` or ``fused``, DELTA's sampler also ``auto``; same parameters, checkpoints and
-function): they never tell two ``conf/encoder`` options apart, and a resumed run takes them from the
-resuming command."""
+"""Encoder options that choose how an encoder computes, not what (DELTA's ``sampler``: ``reference``,
+``fused`` or ``auto``; AME's ``attention``: ``reference``, ``fused`` or ``folded``; the computation paths
+of each in :data:`deltaloco.models.EXECUTION_OPTIONS`; same parameters, checkpoints and function): they
+never tell two ``conf/encoder`` options apart, and a resumed run takes them from the resuming command."""
 
 
 def resolve_execution(value: str, device: object) -> str:

@@ -39,11 +39,17 @@ def test_export_round_trip_matches_the_checkpointed_actor(tmp_path, encoder):
 
 
 @pytest.mark.parametrize(
-    "encoder,option", [("delta", "sampler"), ("delta_no_adaptive_patch", "sampler"), ("ame", "attention")]
+    "encoder,option,value",
+    [
+        ("delta", "sampler", "fused"),
+        ("delta_no_adaptive_patch", "sampler", "fused"),
+        ("ame", "attention", "fused"),
+        ("ame", "attention", "folded"),
+    ],
 )
-def test_a_run_trained_with_fast_paths_exports_through_the_reference(tmp_path, encoder, option):
-    run, actor = make_run(tmp_path, [f"encoder={encoder}", f"encoder.{option}=fused"])
-    assert getattr(actor.encoder, option) == "fused"
+def test_a_run_trained_with_fast_paths_exports_through_the_reference(tmp_path, encoder, option, value):
+    run, actor = make_run(tmp_path, [f"encoder={encoder}", f"encoder.{option}={value}"])
+    assert getattr(actor.encoder, option) == value
     result = export_policy(run, batch_sizes=(1, 5))
     assert result.parity.passed
     assert json.loads(result.sidecar.read_text())["encoder"]["name"] == encoder  # not another option
@@ -60,7 +66,7 @@ def test_a_run_trained_with_fast_paths_exports_through_the_reference(tmp_path, e
             n.op_type for n in onnx.load(str(result.onnx)).graph.node
         }  # the reference's op
     policy = DeployablePolicy.from_actor(actor)
-    assert getattr(policy.encoder, option) == "reference" and getattr(actor.encoder, option) == "fused"
+    assert getattr(policy.encoder, option) == "reference" and getattr(actor.encoder, option) == value
 
 
 def test_every_encoder_option_is_covered():

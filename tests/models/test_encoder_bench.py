@@ -75,15 +75,17 @@ def test_variants_side_by_side_with_ratios_inside_one_run(tmp_path):
         warmup=1,
         iters=1,
         out=tmp_path,
-        variants=["reference", "fused", "fused+compile"],
+        variants=["reference", "fused", "folded", "fused+compile"],
         compile_backend="aot_eager",  # traces and compiles without building kernels: seconds on a CPU
     )
     got = {(r["encoder"], r["variant"]): r for r in rows}
-    assert set(got) == {(e, v) for e in ("ame", "mlp") for v in ("reference", "fused", "fused+compile")}
+    variants = ("reference", "fused", "folded", "fused+compile")
+    assert set(got) == {(e, v) for e in ("ame", "mlp") for v in variants}
     # the MLP has no execution option to switch: its "fused" is its reference measurement, not a second one
     assert got[("mlp", "fused")]["same_as"] == "reference"
     assert got[("mlp", "fused")]["samples_per_s"] == got[("mlp", "reference")]["samples_per_s"]
-    assert "same_as" not in got[("ame", "fused")]  # AME's attention=fused
+    assert got[("mlp", "folded")]["same_as"] == "reference"
+    assert "same_as" not in got[("ame", "fused")] and "same_as" not in got[("ame", "folded")]  # attention=
     assert got[("ame", "fused+compile")]["compile_mode"] == "default"
     for r in rows:
         base = got[("ame", r["variant"])]["samples_per_s"]
@@ -100,7 +102,21 @@ def test_bad_variant_and_default_output_folder():
     from deltaloco.bench.encoders import default_out, parse_variant
 
     assert parse_variant("fused+compile") == ("fused", True)
+    assert parse_variant("folded") == ("folded", False)
     with pytest.raises(ValueError, match=r"valid values: \['reference', 'reference\+compile', 'fused'"):
         parse_variant("warp")
     out = default_out()
     assert out.parts[:2] == ("runs", "bench") and out.name.startswith("encoders-")  # never results/bench
+
+
+def test_a_variant_sets_the_execution_options_that_take_its_value():
+    from deltaloco.bench.encoders import VARIANT_BASES, variant_config
+    from deltaloco.config import ENCODER_EXECUTION_KEYS
+    from deltaloco.models import EXECUTION_OPTIONS
+
+    assert tuple(EXECUTION_OPTIONS) == ENCODER_EXECUTION_KEYS
+    assert VARIANT_BASES == ("reference", "fused", "folded")
+    assert variant_config("ame", "folded").attention == "folded"
+    assert variant_config("ame", "fused").attention == "fused"
+    assert variant_config("delta", "fused").sampler == "fused"
+    assert variant_config("delta", "folded") == variant_config("delta", "reference")  # no folded sampler

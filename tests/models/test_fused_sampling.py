@@ -6,6 +6,7 @@ import functools
 
 import pytest
 import torch
+from equivalence import assert_same_function
 from test_delta_encoder import randomise_offset_heads
 
 from deltaloco import flops
@@ -186,10 +187,6 @@ def _forward_backward(enc, proprio, elevation_map, weights):
     return {"embedding": emb.detach(), **info, **dict(zip([*names, "reference"], grads))}
 
 
-def _max_diff(a, b):
-    return {k: float((a[k].double() - b[k].double()).abs().max()) for k in a}
-
-
 @pytest.mark.parametrize("map_name", ["std", "high"])
 @pytest.mark.parametrize("name", VARIANTS)
 def test_fused_delta_equals_reference_in_outputs_and_every_gradient(name, map_name):
@@ -212,11 +209,7 @@ def test_fused_delta_equals_reference_in_outputs_and_every_gradient(name, map_na
     assert float(out["ref"]["embedding"].std()) > 0.1
     assert len(out["ref"]) > 25 and out["ref"].keys() == out["fused"].keys()
     assert float(out["ref"]["reference"].abs().max()) > 1e-3  # the sampling offsets really get gradients
-    exact = _max_diff(out["fused64"], out["ref64"])
-    assert max(exact.values()) < 1e-10, exact
-    err_ref, err_fused = _max_diff(out["ref"], out["ref64"]), _max_diff(out["fused"], out["ref64"])
-    for key in err_ref:
-        assert err_fused[key] <= 2 * err_ref[key] + 2e-6, (key, err_fused[key], err_ref[key])
+    assert_same_function(out["ref"], out["ref64"], out["fused"], out["fused64"])
 
 
 def test_fused_attention_step_equals_the_reference_in_float32():

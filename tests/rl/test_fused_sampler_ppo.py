@@ -1,4 +1,5 @@
-"""A PPO update with DELTA's fused sampler learns what the reference sampler learns."""
+"""A PPO update on an encoder's fast path (DELTA's fused sampler, AME's fused and folded attention)
+learns what the same update on its reference learns."""
 
 import pytest
 import torch
@@ -8,15 +9,23 @@ from rsl_rl.storage import RolloutStorage
 from deltaloco.rl.ppo import SmoothPPO
 
 DELTA = {"_target_": "deltaloco.models.delta.DeltaEncoder", "num_layers": 2, "patch_step": 0.05}
+AME = {"_target_": "deltaloco.models.ame.AmeEncoder"}
+FAST_PATHS = {  # encoder config, its execution option, the fast value
+    "delta-fused": (DELTA, "sampler", "fused"),
+    "ame-fused": (AME, "attention", "fused"),
+    "ame-folded": (AME, "attention", "folded"),
+}
+ZERO_GRADIENT = (".b_k", ".key.bias")
+"""Key biases (DELTA's ``b_k``, AME's ``key.bias``): a softmax ignores a shift shared by all keys, so their
+true gradient is zero."""
 
 
-def _algorithm(sampler: str, smoothness_coef: float) -> SmoothPPO:
+def _algorithm(encoder: dict, smoothness_coef: float) -> SmoothPPO:
     torch.manual_seed(0)
     obs = observations(8)
-    encoder = {**DELTA, "sampler": sampler}
     actor = model(obs, "actor", 12, [32, 16], encoder=encoder)
     critic = model(obs, "critic", 1, [32, 16, 8], encoder=encoder)
-    with torch.no_grad():  # offset heads off zero, so the sampling locations move with the query
+    with torch.no_grad():  # DELTA's offset heads off zero, so the sampling locations move with the query
         for name, param in actor.encoder.named_parameters():
             if float(param.abs().max()) == 0.0 and name.endswith("weight"):
                 param.normal_(0.0, 0.3)
@@ -33,18 +42,20 @@ def _algorithm(sampler: str, smoothness_coef: float) -> SmoothPPO:
 
 
 @pytest.mark.parametrize("smoothness_coef", [0.0, 0.5])
-def test_update_with_the_fused_sampler_matches_the_reference(smoothness_coef):
+@pytest.mark.parametrize("path", FAST_PATHS)
+def test_update_on_a_fast_path_matches_the_reference(path, smoothness_coef):
+    config, option, fast = FAST_PATHS[path]
     results = {}
-    for sampler in ("reference", "fused"):
-        alg = _algorithm(sampler, smoothness_coef)
-        assert alg.actor.encoder.sampler == sampler
+    for value in ("reference", fast):
+        alg = _algorithm({**config, option: value}, smoothness_coef)
+        assert getattr(alg.actor.encoder, option) == value
         torch.manual_seed(1)
         fill(alg)
         before = _params(alg)
         torch.manual_seed(2)
         losses = alg.update()
         steps = {k: p - before[k] for k, p in _params(alg).items()}  # what the update changed
-        results[sampler] = (alg.storage.actions.clone(), losses, steps, alg.learning_rate)
+        results[value] = (alg.storage.actions.clone(), losses, steps, alg.learning_rate)
     (actions_r, losses_r, steps_r, lr), (actions_f, losses_f, steps_f, _) = results.values()
     torch.testing.assert_close(actions_f, actions_r, rtol=0, atol=1e-5)  # same rollout
     assert losses_r.keys() == losses_f.keys() and "surrogate" in losses_r
@@ -53,9 +64,8 @@ def test_update_with_the_fused_sampler_matches_the_reference(smoothness_coef):
     assert steps_r.keys() == steps_f.keys() and len(steps_r) > 20
     assert float(steps_r["actor.mlp.0.weight"].abs().max()) > 1e-4  # the update learned
     for key, step in steps_r.items():
-        if key.endswith(".b_k"):
-            # The key bias's true gradient is zero (a softmax ignores a shift shared by all keys), so
-            # Adam turns its rounding noise into steps of up to ~lr in both runs: only bounded here.
+        if key.endswith(ZERO_GRADIENT):
+            # Adam turns a zero gradient's rounding noise into steps of up to ~lr in both runs: only bounded.
             assert float(steps_f[key].abs().max()) < 4 * lr
             continue
         # Adam divides each step by the gradient's running size, so an element whose gradient is near zero

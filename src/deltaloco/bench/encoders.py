@@ -1,14 +1,15 @@
 """Encoder training throughput: forward + backward samples/s for every encoder x map size x variant.
 
 ``python -m deltaloco.bench encoders [--device cuda] [--batch 4096] [--maps 26x16 41x25 81x49 161x97]
-[--variants reference fused fused+compile] [--compile-mode default] [--out DIR]`` writes ``encoders.md``
+[--variants reference fused folded fused+compile] [--compile-mode default] [--out DIR]`` writes ``encoders.md``
 (tables with card, commit, date), ``encoders.json`` and ``encoders.png`` into ``--out`` (default: a new
 ``runs/bench/encoders-<UTC time>/``, so no run overwrites another's or the published ``results/bench``; named, ``results/bench`` is
 never rewritten with rows of another kind of device: :mod:`deltaloco.published`).
 
-A variant is ``reference`` or ``fused`` (every :data:`~deltaloco.config.ENCODER_EXECUTION_KEYS` of
-the encoder set to that value, e.g. DELTA's ``sampler``; an encoder without such options computes the
-same either way and is measured once), optionally ``+compile`` (``nn.Module.compile`` of the encoder
+A variant is ``reference``, ``fused`` or ``folded`` (:data:`VARIANT_BASES`: every
+:data:`~deltaloco.config.ENCODER_EXECUTION_KEYS` option of the encoder that takes that value set to it,
+the others to ``reference``; e.g. ``fused``: DELTA's ``sampler`` and AME's ``attention``, ``folded``:
+AME's ``attention`` only; an encoder the variant changes nothing for is measured once), optionally ``+compile`` (``nn.Module.compile`` of the encoder
 with ``--compile-mode``; compilation happens in the warm-up). Ratios are taken inside one run: to AME
 with the same variant at the same map, and to the same encoder's ``reference``.
 
@@ -35,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from deltaloco.config import ENCODER_EXECUTION_KEYS, group_options, resolve_device
 from deltaloco.flops import encoder_config, example_inputs, parse_map
+from deltaloco.models import EXECUTION_OPTIONS
 from deltaloco.models.common import instantiate_encoder
 from deltaloco.models.terrain_model import COMPILE_MODES
 from deltaloco.obs_layout import MapSpec
@@ -44,8 +46,10 @@ from deltaloco.published import check_published_rows
 DEFAULT_MAPS = ("26x16", "41x25", "81x49", "161x97")
 BASELINE = "ame"
 REFERENCE = "reference"
-VARIANT_BASES = ("reference", "fused")
-"""A variant's execution options: every :data:`ENCODER_EXECUTION_KEYS` key of an encoder set to this value."""
+VARIANT_BASES = tuple(dict.fromkeys(v for values in EXECUTION_OPTIONS.values() for v in values))
+"""A variant's execution options: every :data:`ENCODER_EXECUTION_KEYS` key of an encoder that takes this
+value set to it, the others to ``reference`` (``reference``, ``fused``, ``folded``: the computation paths
+of :data:`~deltaloco.models.EXECUTION_OPTIONS`)."""
 COMPILE_SUFFIX = "+compile"
 
 
@@ -59,11 +63,12 @@ def parse_variant(text: str) -> tuple[str, bool]:
 
 
 def variant_config(name: str, base: str) -> DictConfig:
-    """``conf/encoder/<name>.yaml`` with every execution option it has set to ``base``."""
+    """``conf/encoder/<name>.yaml`` with every execution option it has set to ``base`` where the option
+    takes that value, to ``reference`` where it does not."""
     cfg = encoder_config(name)
     for key in ENCODER_EXECUTION_KEYS:
         if key in cfg:
-            cfg[key] = base
+            cfg[key] = base if base in EXECUTION_OPTIONS[key] else REFERENCE
     return cfg
 
 
@@ -315,7 +320,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         nargs="+",
         default=[REFERENCE],
         metavar="VARIANT",
-        help="reference, fused, reference+compile, fused+compile (default: reference)",
+        help=f"{', '.join(VARIANT_BASES)}, each optionally +compile (default: reference)",
     )
     parser.add_argument(
         "--compile-mode", default="default", help=f"torch.compile mode: {', '.join(COMPILE_MODES)}"

@@ -26,6 +26,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "graphs_model": ("train.compile=reduce-overhead", "train.compile_scope=model"),
     "compiled_whole": ("+train.runner.torch_compile_mode=default",),
     "fused": ("encoder.sampler=fused",),
+    "folded": ("encoder.attention=folded",),
     "fused_adam": ("+train.runner.algorithm.optimizer_impl=fused",),
     "bf16": ("+train.runner.algorithm.use_mixed_precision=true",),
     "tf32": ("train.matmul_precision=high",),
@@ -36,7 +37,8 @@ VARIANTS: dict[str, tuple[str, ...]] = {
 without such an option runs unchanged); ``lean`` the defaults (DELTA's ``sampler=auto``: fused on cuda); the others add one option to the
 defaults: ``compiled_whole`` is rsl-rl's own ``torch_compile_mode`` (``torch.compile`` of the whole actor
 and critic modules; rsl-rl refuses the CUDA-graph modes for it), ``fixed_lr`` changes the maths (a
-diagnostic for the cost of rsl-rl's adaptive-KL sync)."""
+diagnostic for the cost of rsl-rl's adaptive-KL sync); ``fused`` is DELTA's sampler, ``folded`` AME's
+attention (AME's fused attention: ``label:encoder.attention=fused``)."""
 
 
 class BenchError(ValueError):

@@ -4,8 +4,13 @@ Every encoder maps ``(proprio (B, 48), elevation_map (B, H, W, 3) [m])`` to ``(B
 built by Hydra from ``conf/encoder/<name>.yaml`` with the map shape passed at instantiate time.
 """
 
-from deltaloco.models.ame import AmeEncoder
-from deltaloco.models.delta import DeltaEncoder
+from deltaloco.models.ame import ATTENTIONS, AmeEncoder
+from deltaloco.models.delta import SAMPLERS, DeltaEncoder
 from deltaloco.models.mlp_encoder import MlpEncoder
 
-__all__ = ["AmeEncoder", "DeltaEncoder", "MlpEncoder"]
+EXECUTION_OPTIONS: dict[str, tuple[str, ...]] = {"sampler": tuple(SAMPLERS), "attention": ATTENTIONS}
+"""The computation paths of each :data:`deltaloco.config.ENCODER_EXECUTION_KEYS` key (DELTA's ``sampler``,
+which also takes ``auto``: :func:`deltaloco.config.resolve_execution`; AME's ``attention``): how an encoder
+computes, never what."""
+
+__all__ = ["EXECUTION_OPTIONS", "AmeEncoder", "DeltaEncoder", "MlpEncoder"]

@@ -6,10 +6,18 @@ from proprioception attends over all ``H*W`` tokens with multi-head attention; a
 the embedding. The sizes reproduce the paper's encoder FLOPs exactly (27.570 M at 26x16, 67.910 M at
 41x25); docs/encoders.md has the breakdown.
 
-``attention`` (:data:`ATTENTIONS`) picks how the training ``forward`` computes the attention:
-``reference`` (the einsums below, which :meth:`AmeEncoder.forward_with_info` always uses, as it returns
-the weights) or ``fused`` (keys and values in one product, ``F.scaled_dot_product_attention``): the same
-function to rounding, the same parameters; exports use the reference (:meth:`AmeEncoder.for_export`).
+``attention`` (:data:`ATTENTIONS`) picks how the training ``forward`` computes the attention, each the
+same function of the same parameters (to rounding):
+
+- ``reference``: keys and values per cell, scores and context as einsums; :meth:`AmeEncoder.forward_with_info`
+  (it returns the weights) and exports (:meth:`AmeEncoder.for_export`) always use it.
+- ``fused``: keys and values in one product, the attention as ``F.scaled_dot_product_attention``.
+- ``folded``: no keys or values at all. Per head ``h``, ``q_h . (W_k,h t_n + b_k,h) = (W_k,h^T q_h) . t_n +
+  q_h . b_k,h`` (the last term is the same for every cell), and since the weights sum to one,
+  ``sum_n a_hn (W_v,h t_n + b_v,h) = W_v,h (sum_n a_hn t_n) + b_v,h``: the query is folded through ``W_k``
+  into token space, the weights pool the tokens, and ``W_v`` maps each head's pooled token. Exact; of the
+  ``(B, H*W, D)`` tensors autograd keeps only the tokens, and the attention needs ~4x fewer
+  multiply-adds (docs/encoders.md).
 """
 
 from __future__ import annotations
@@ -26,8 +34,8 @@ from deltaloco.models.common import activation_factory, check_hidden, check_posi
 from deltaloco.models.map_norm import normalize_map
 from deltaloco.obs_layout import PROPRIO_DIM, MapSpec
 
-ATTENTIONS = ("reference", "fused")
-"""``AmeEncoder(attention=...)`` values."""
+ATTENTIONS = ("reference", "fused", "folded")
+"""``AmeEncoder(attention=...)`` values (module docstring)."""
 
 
 class AmeEncoder(nn.Module):
@@ -35,7 +43,7 @@ class AmeEncoder(nn.Module):
 
     Defaults: CNN ``5x5 conv 1->16, ELU, 5x5 conv 16->(D-3)`` (zero padded, so one feature per cell),
     ``D = 64``, 16 heads of width 4, per-cell key/value projections ``D -> D``, query ``Linear(48, D)``.
-    ``attention``: ``reference`` or ``fused`` (module docstring; assignable, validated).
+    ``attention``: ``reference``, ``fused`` or ``folded`` (module docstring; assignable, validated).
     """
 
     def __init__(
@@ -92,7 +100,8 @@ class AmeEncoder(nn.Module):
 
     @attention.setter
     def attention(self, value: str) -> None:
-        self._fused = choose("attention", value, dict(zip(ATTENTIONS, (False, True))))
+        paths = (AmeEncoder._reference_embedding, AmeEncoder._fused_embedding, AmeEncoder._folded_embedding)
+        self._path = choose("attention", value, dict(zip(ATTENTIONS, paths)))
         self._attention = value
 
     def for_export(self) -> AmeEncoder:
@@ -125,8 +134,14 @@ class AmeEncoder(nn.Module):
 
     def forward(self, proprio: torch.Tensor, elevation_map: torch.Tensor) -> torch.Tensor:
         """``proprio (B, 48)``, ``elevation_map (B, H, W, 3)`` [m, base frame] -> embedding ``(B, D)``."""
-        if not self._fused:
-            return self.forward_with_info(proprio, elevation_map)[0]
+        return self._path(self, proprio, elevation_map)
+
+    def _reference_embedding(self, proprio: torch.Tensor, elevation_map: torch.Tensor) -> torch.Tensor:
+        """``attention="reference"``: :meth:`forward_with_info`'s embedding ``(B, D)``."""
+        return self.forward_with_info(proprio, elevation_map)[0]
+
+    def _fused_embedding(self, proprio: torch.Tensor, elevation_map: torch.Tensor) -> torch.Tensor:
+        """``attention="fused"``: keys and values ``(B, N_h, H*W, e)`` of one product, one attention op."""
         self.geometry.check(proprio, elevation_map)
         b, h, e = proprio.shape[0], self.num_heads, self.head_dim
         tokens = self._tokens(elevation_map)
@@ -138,3 +153,23 @@ class AmeEncoder(nn.Module):
         q = self.query(proprio).view(b, h, 1, e)
         context = F.scaled_dot_product_attention(q, keys, values)  # softmax(q k^T / sqrt(e)) v
         return self.out(context.reshape(b, -1))
+
+    def _folded_embedding(self, proprio: torch.Tensor, elevation_map: torch.Tensor) -> torch.Tensor:
+        """``attention="folded"``: scores and context from the tokens ``(B, H*W, D)`` themselves (module
+        docstring), through ``(B, N_h, D)`` folded queries and pooled tokens; no keys or values."""
+        self.geometry.check(proprio, elevation_map)
+        b, h, e = proprio.shape[0], self.num_heads, self.head_dim
+        tokens = self._tokens(elevation_map)  # (B, H*W, D)
+        d = tokens.shape[-1]
+        q = self.query(proprio).view(b, h, e)
+        # The query through W_k into token space (B, N_h, D), and q_h . b_k,h (B, N_h, 1): the key bias's
+        # share of every logit of a head. The softmax ignores it, but keeping it (one number per head)
+        # gives the key bias the reference's gradient (zero up to rounding) rather than none.
+        folded_query = torch.einsum("bhe,hed->bhd", q, self.key.weight.view(h, e, d))
+        shift = (q * self.key.bias.view(h, e)).sum(-1, keepdim=True)
+        scale = 1.0 / math.sqrt(e)
+        logits = torch.baddbmm(shift, folded_query, tokens.transpose(1, 2), beta=scale, alpha=scale)
+        attn = torch.softmax(logits, dim=-1)  # (B, N_h, H*W), the reference's weights
+        pooled = torch.bmm(attn, tokens)  # (B, N_h, D): each head's weighted mean token
+        context = torch.einsum("bhd,hed->bhe", pooled, self.value.weight.view(h, e, d))
+        return self.out((context + self.value.bias.view(h, e)).reshape(b, -1))
