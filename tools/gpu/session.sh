@@ -12,7 +12,8 @@
 #     short runs of each TIMING_ARMS entry (default "ame:std delta:std ame:high delta:high"), one after
 #     another in this call, TIMING_ITERS iterations each (default 12), seed TIMING_SEED (0), TIMING_ENVS
 #     envs (4096), env.cuda_graph TIMING_GRAPH (physics), DELTA arms on encoder.sampler TIMING_DELTA_SAMPLER
-#     (fused), under runs/gpu-timing/; copied to $OUT/timing/<name>/ (docs/tables.md "Timing runs")
+#     (fused), AME arms on encoder.attention TIMING_AME_ATTENTION (reference), under runs/gpu-timing/; copied
+#     to $OUT/timing/<name>/ with each arm's log as $OUT/timing/<name>.log (docs/tables.md "Timing runs")
 #     (BENCH_MODES="physics step": env modes to bench; BENCH_ENCODERS=0: skip the encoder bench;
 #      PROFILE_ENCODER=1: profile DELTA's training step first and resume compiled if that is >= 1.3x faster)
 # Everything worth keeping is copied under $OUT (bench/ and run/).
@@ -92,8 +93,11 @@ elif [[ $mode == timing ]]; then
     enc=${arm%%:*} map=${arm##*:}
     name=timing-$enc-$map-${envs}env-s$seed
     echo "== $name"
-    extra=()  # DELTA variants on their fused sampler (TIMING_DELTA_SAMPLER=reference for the other)
+    extra=()  # DELTA variants on their fused sampler (TIMING_DELTA_SAMPLER=reference for the other),
+    # AME on TIMING_AME_ATTENTION (reference; folded keeps no keys or values, about half the memory of
+    # backward: meant for AME 41x25 at 4096 envs, not yet run on a GPU)
     [[ $enc == delta* ]] && extra=(encoder.sampler="${TIMING_DELTA_SAMPLER:-fused}")
+    [[ $enc == ame ]] && extra=(encoder.attention="${TIMING_AME_ATTENTION:-reference}")
     python -m deltaloco.train encoder="$enc" map="$map" env.num_envs="$envs" \
       env.cuda_graph="${TIMING_GRAPH:-physics}" "${extra[@]}" \
       seed="$seed" train.runs_dir=runs/gpu-timing train.run_name="$name" \
