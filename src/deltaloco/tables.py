@@ -17,6 +17,7 @@ the runs read: docs/tables.md.
 from __future__ import annotations
 
 import json
+import re
 import sys
 from collections.abc import Sequence
 from datetime import datetime, timezone
@@ -110,7 +111,9 @@ def _runs_rows(runset: RunSet) -> list[str]:
     lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in _runs_json(runset):
         cells = [r["name"], r["encoder"], r["map"], r["curriculum"], r["seed"], r["state"]]
-        cells += [r["iterations_trained"], r["commit"] or "—", r["device"] or "—"]
+        commit = r["commit"]  # a full hash shown as git's short form (the JSON keeps it whole)
+        commit = commit[:7] if commit and re.fullmatch(r"[0-9a-f]{8,40}", commit) else commit
+        cells += [r["iterations_trained"], commit or "—", r["device"] or "—"]
         lines.append("| " + " | ".join(render.md_escape(str(c)) for c in cells) + " |")
     return lines
 

@@ -119,3 +119,18 @@ def test_cli_defaults_next_to_the_runs_and_never_rewrites_the_published_tables(
     assert cli.main([f"runs={results_dir() / 'runs'}"], flops_fn=_no_flops) == 2
     assert "out=results/tables" in capsys.readouterr().err
     assert {p.name: p.read_bytes() for p in published.iterdir() if p.is_file()} == before
+
+
+def test_run_lists_show_a_full_hash_short_and_json_keeps_it(runs_root, tmp_path, capsys):
+    full = "0123456789abcdef0123456789abcdef01234567"
+    status_path = runs_root / "delta-26x16-standard-s0" / "status.json"
+    status = json.loads(status_path.read_text())
+    status_path.write_text(json.dumps({**status, "commit": full}))
+    out = tmp_path / "out"
+    assert cli.main([f"runs={runs_root}", f"out={out}", "format=md"], flops_fn=_no_flops) == 0
+    readme = (out / "README.md").read_text()
+    assert "| 0123456 |" in readme and full not in readme
+    capsys.readouterr()  # the md run's own messages
+    assert cli.main([f"runs={runs_root}", f"out={tmp_path / 'j'}", "format=json"], flops_fn=_no_flops) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert full in {r["commit"] for r in runs}

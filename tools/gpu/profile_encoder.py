@@ -6,7 +6,8 @@
 launched per step and the share of the step's wall time the device was busy (low share: launch-bound),
 then times the step with TF32 matmuls and under bf16 autocast. With ``--compile`` it also times
 ``torch.compile(encoder)``. ``--sampler`` (or ``--variant``) sets the encoder's execution options
-(``reference`` or ``fused``: DELTA's ``sampler``; python -m deltaloco.bench encoders --help).
+(``reference``, ``fused`` or ``folded``: DELTA's ``sampler``, AME's ``attention``; python -m deltaloco.bench
+encoders --help).
 
 ``--ops [--device cpu]`` instead counts the operators one forward + backward dispatches (torch.profiler
 on any device, a small batch): top-level ops (what Python and autograd call, views included) and leaf
