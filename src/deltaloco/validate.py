@@ -109,7 +109,7 @@ def check_train_config(cfg: DictConfig, *, choices: Mapping[str, str] | None = N
     """
     from deltaloco.envs.locomotion_env import GRAPH_MODES
     from deltaloco.models.ame import ATTENTIONS
-    from deltaloco.models.delta import SAMPLERS
+    from deltaloco.models.delta import SAMPLER_CHOICES
     from deltaloco.models.terrain_model import COMPILE_MODES, COMPILE_SCOPES
 
     check_int(cfg, "seed", minimum=0)
@@ -127,7 +127,7 @@ def check_train_config(cfg: DictConfig, *, choices: Mapping[str, str] | None = N
     check_positive(cfg, "map.length_x", unit=" [m]")
     check_positive(cfg, "map.length_y", unit=" [m]")
     # the encoders' execution options (how, not what, they compute; deltaloco.config.ENCODER_EXECUTION_KEYS)
-    check_choice(cfg, "encoder.sampler", ("auto", *sorted(SAMPLERS)), nullable=True)
+    check_choice(cfg, "encoder.sampler", SAMPLER_CHOICES, nullable=True)
     check_choice(cfg, "encoder.attention", tuple(ATTENTIONS), nullable=True)
     check_encoder_fits_map(cfg, (choices or {}).get("encoder"))
     check_int(cfg, "train.max_iterations", minimum=1)

@@ -308,7 +308,12 @@ class FusedSampler(ReferenceSampler):
 
 
 SAMPLERS: dict[str, ReferenceSampler] = {"reference": ReferenceSampler(), "fused": FusedSampler()}
-"""``DeltaEncoder(sampler=...)`` values: how DELTA samples the map (the same function either way)."""
+"""The computation paths of ``DeltaEncoder(sampler=...)``: how DELTA samples the map (the same function
+either way)."""
+
+SAMPLER_CHOICES = ("auto", *sorted(SAMPLERS))
+"""Every ``sampler`` value: a :data:`SAMPLERS` path or ``auto`` (resolved per call on the map's device by
+:func:`deltaloco.config.resolve_execution`)."""
 
 
 class DeltaEncoder(nn.Module):
@@ -474,8 +479,8 @@ class DeltaEncoder(nn.Module):
 
     @sampler.setter
     def sampler(self, value: str) -> None:
-        # None: "auto", resolved per call on the map's device (deltaloco.config.resolve_execution)
-        self._path = choose("sampler", value, {**SAMPLERS, "auto": None})
+        # None: "auto", resolved per call on the map's device
+        self._path = choose("sampler", value, {name: SAMPLERS.get(name) for name in SAMPLER_CHOICES})
         self._sampler_name = value
 
     def for_export(self) -> DeltaEncoder:
