@@ -168,13 +168,19 @@ def training_time_until(metrics: pd.DataFrame, iteration: int) -> float:
     return total
 
 
-def env_steps_until(metrics: pd.DataFrame, iteration: int) -> float:
-    """Env steps collected in the first ``iteration`` iterations trained (the ``env_steps`` logged with the
-    ``iteration``-th one; NaN where the column or that row is missing)."""
+def env_steps_by_iteration(metrics: pd.DataFrame) -> pd.Series:
+    """The ``env_steps`` logged with each iteration, indexed by iterations trained (the last row of an
+    iteration logged twice; empty without the column)."""
     if "env_steps" not in metrics.columns:
-        return float("nan")
-    row = metrics.loc[trained(metrics["iteration"]) == iteration, "env_steps"].dropna()
-    return float(row.iloc[-1]) if len(row) else float("nan")
+        return pd.Series(dtype=float)
+    rows = metrics[["iteration", "env_steps"]].dropna()
+    steps = pd.Series(rows["env_steps"].to_numpy(dtype=float), index=trained(rows["iteration"].to_numpy()))
+    return steps[~steps.index.duplicated(keep="last")]
+
+
+def env_steps_until(metrics: pd.DataFrame, iteration: int) -> float:
+    """Env steps collected in the first ``iteration`` iterations trained (NaN where not logged)."""
+    return float(env_steps_by_iteration(metrics).get(iteration, float("nan")))
 
 
 def episode_weighted(rows: pd.DataFrame, column: str) -> float:

@@ -55,12 +55,9 @@ def _eval_curves(runs: list[Run]) -> list[pd.DataFrame]:
 
 def _with_env_steps(run: Run, curve: pd.DataFrame) -> pd.DataFrame:
     """``curve`` (iterations trained) with ``env_steps_M``: the env steps [M] logged with each iteration
-    (NaN where the run's metrics have no ``env_steps``)."""
-    m = run.metrics
-    if "env_steps" not in m.columns:
-        return curve.assign(env_steps_M=float("nan"))
-    steps = pd.DataFrame({"iteration": agg.trained(m["iteration"]), "env_steps_M": m["env_steps"] / 1e6})
-    return curve.merge(steps.drop_duplicates("iteration", keep="last"), on="iteration", how="left")
+    (NaN where not logged)."""
+    steps = agg.env_steps_by_iteration(run.metrics) / 1e6
+    return curve.assign(env_steps_M=curve["iteration"].map(steps).astype(float))
 
 
 def curve_stats(runs: list[Run]) -> pd.DataFrame:
