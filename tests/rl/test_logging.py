@@ -1,6 +1,7 @@
 from datetime import timedelta
 
 import pytest
+import torch
 
 from deltaloco.rl.logging import Progress, progress_line
 
@@ -93,3 +94,43 @@ def test_logger_wandb_trains_offline_without_login_or_network(tmp_path):
     assert offline.name.startswith("offline-run-") and list(offline.glob("*.wandb"))
     assert f"upload it later with: wandb sync {writer['dir']}" in done.stdout  # said during the run
     assert f"upload with: wandb sync {writer['dir']}" in done.stdout  # and in its last lines
+
+
+def test_the_run_logger_sums_ended_episodes_on_the_device_like_a_per_episode_account():
+    """``process_env_step`` keeps no host sync; the ended episodes' mean return and length it reports
+    at the end of an iteration equal those counted episode by episode in Python."""
+    from deltaloco.rl.runner import RunLogger
+
+    n, steps = 5, 40
+    logger = RunLogger(
+        runner=None,
+        log_dir=None,
+        cfg={"algorithm": {}},
+        env_cfg={},
+        num_envs=n,
+        is_distributed=False,
+        gpu_world_size=1,
+        gpu_global_rank=0,
+        device="cpu",
+    )
+    gen = torch.Generator().manual_seed(3)
+    returns, lengths, ended = [0.0] * n, [0] * n, []
+    for _ in range(steps):
+        rewards = torch.randn(n, generator=gen)
+        dones = (torch.rand(n, generator=gen) < 0.2).float()
+        logger.process_env_step(rewards, dones, {"log": {"x": rewards.mean()}})
+        for i in range(n):
+            returns[i] += float(rewards[i])
+            lengths[i] += 1
+            if dones[i] > 0:
+                ended.append((returns[i], lengths[i]))
+                returns[i], lengths[i] = 0.0, 0
+    assert len(ended) > 5
+    total_return, total_length, count = logger._ended.tolist()
+    assert count == len(ended)
+    assert total_return / count == pytest.approx(sum(r for r, _ in ended) / len(ended), rel=1e-5)
+    assert total_length / count == pytest.approx(sum(k for _, k in ended) / len(ended))
+    # the episodes still running carry over to the next iteration
+    assert logger.cur_reward_sum.tolist() == pytest.approx(returns, rel=1e-5, abs=1e-5)
+    assert logger.cur_episode_length.tolist() == lengths
+    assert len(logger.ep_extras) == steps

@@ -84,6 +84,8 @@ class RunLogger(Logger):
         self.env_steps_offset = 0  # env steps before this process (resume)
         self._reward_sum = torch.zeros((), device=self.device)
         self._reward_steps = 0
+        # ended episodes this iteration: (sum of returns, sum of lengths [steps], count), on the device
+        self._ended = torch.zeros(3, dtype=torch.float64, device=self.device)
 
     def init_logging_writer(self) -> None:
         """rsl-rl's writer set-up; a writer that can say where its files go (``record()``: W&B's offline
@@ -98,7 +100,23 @@ class RunLogger(Logger):
                 print(f"[deltaloco.train] {line}", flush=True)
 
     def process_env_step(self, rewards, dones, extras, intrinsic_rewards=None) -> None:  # noqa: ANN001
-        super().process_env_step(rewards, dones, extras, intrinsic_rewards)
+        """rsl-rl's per-step bookkeeping without its host syncs: rsl-rl's logger gathers the ended
+        episodes' returns with ``nonzero`` and ``.cpu()`` every policy step, which makes the host wait for
+        the device each step of the rollout. Here the ended episodes' returns, lengths and count are summed
+        on the device by mask and read once per iteration in :meth:`log` (``episode_reward`` and
+        ``episode_length``: the means over the episodes that ended in the iteration)."""
+        if "episode" in extras:
+            self.ep_extras.append(extras["episode"])
+        elif "log" in extras:
+            self.ep_extras.append(extras["log"])
+        total = rewards if intrinsic_rewards is None else rewards + intrinsic_rewards
+        self.cur_reward_sum += total
+        self.cur_episode_length += 1
+        done = dones.reshape(-1) > 0
+        ended = torch.stack((self.cur_reward_sum, self.cur_episode_length, torch.ones_like(total)))
+        self._ended += torch.where(done, ended, 0.0).sum(-1, dtype=torch.float64)
+        self.cur_reward_sum.masked_fill_(done, 0.0)
+        self.cur_episode_length.masked_fill_(done, 0.0)
         self._reward_sum += rewards.float().mean()
         self._reward_steps += 1
 
@@ -121,6 +139,7 @@ class RunLogger(Logger):
             # Ranks > 0 keep no records; their statistics only feed the shared gradient.
             self.ep_extras.clear()
             self._reward_sum.zero_()
+            self._ended.zero_()
             self._reward_steps = 0
             if stop is not None:
                 raise runner.stop_exception(it, stop)
@@ -130,6 +149,7 @@ class RunLogger(Logger):
         steps = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size
         self.tot_timesteps += steps
         iter_time = collect_time + learn_time
+        ended_reward, ended_length, ended = self._ended.tolist()
         row: dict[str, Any] = {
             "iteration": it,
             "env_steps": self.env_steps_offset + self.tot_timesteps,
@@ -140,8 +160,8 @@ class RunLogger(Logger):
             "learning_rate": learning_rate,
             "action_std": float(action_std.detach().mean()),
             "reward_per_step": float(self._reward_sum) / max(self._reward_steps, 1),
-            "episode_reward": sum(self.rewbuffer) / len(self.rewbuffer) if self.rewbuffer else None,
-            "episode_length": sum(self.lenbuffer) / len(self.lenbuffer) if self.lenbuffer else None,
+            "episode_reward": ended_reward / ended if ended else None,
+            "episode_length": ended_length / ended if ended else None,
         }
         row.update({f"loss/{k}": float(v) for k, v in loss_dict.items()})
         keys = dict.fromkeys(k for ep in self.ep_extras for k in ep)
@@ -182,6 +202,7 @@ class RunLogger(Logger):
             print(progress_line(row, total_it, self.progress.eta(it), types), flush=True)
         self.ep_extras.clear()
         self._reward_sum.zero_()
+        self._ended.zero_()
         self._reward_steps = 0
         if stop is not None:
             runner.save(str(runner.run.checkpoint_path(it)))
