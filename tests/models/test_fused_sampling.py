@@ -212,13 +212,15 @@ def test_fused_delta_equals_reference_in_outputs_and_every_gradient(name, map_na
     assert_same_function(out["ref"], out["ref64"], out["fused"], out["fused64"])
 
 
-def test_fused_attention_step_equals_the_reference_in_float32():
-    """The attention step alone (no sampling between layers to amplify rounding): < 1e-5 in float32."""
+@pytest.mark.parametrize("batch", [64, 3, 1])  # B*K rows in 64 row blocks per head, in 8 (3 x 8 = 24, 8)
+def test_fused_attention_step_equals_the_reference_in_float32(batch):
+    """The attention step alone (no sampling between layers to amplify rounding): < 1e-5 in float32, for
+    batches whose rows split into the most and into few row blocks."""
     torch.manual_seed(3)
     enc = DeltaEncoder(**GEO)
     layer = enc.layers[0]
-    query = torch.randn(64, 64, requires_grad=True)
-    tokens = torch.randn(64, 4, 8, 64, requires_grad=True)
+    query = torch.randn(batch, 64, requires_grad=True)
+    tokens = torch.randn(batch, 4, 8, 64, requires_grad=True)
     got, want = layer.attend_fused(query, tokens), layer.attend(query, tokens)
     for g, w in zip(got, want):
         assert float((g - w).abs().max()) < 1e-5

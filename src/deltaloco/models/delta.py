@@ -38,6 +38,10 @@ from deltaloco.models.patch_sampling import (
 from deltaloco.obs_layout import PROPRIO_DIM as _PROPRIO_DIM
 from deltaloco.obs_layout import MapSpec
 
+KV_ROW_BLOCKS = 64
+"""At most this many row blocks per head in :meth:`DeformableAttentionLayer.attend_fused`'s keys/values
+product (the largest power-of-two divisor of ``B*K`` up to it)."""
+
 
 def base_grid_shape(num_points: int, aspect: float) -> tuple[int, int]:
     """``(n_x, n_y)`` with ``n_x * n_y == num_points`` whose ratio ``n_x / n_y`` is closest (in log) to
@@ -212,8 +216,8 @@ class DeformableAttentionLayer(nn.Module):
 
     def attend_fused(self, query: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`attend` in fewer kernels, with the same products and sums: keys and values of every head
-        in one batched product that adds the bias (a large matrix product), the RMS norm as one op, and the
-        scores and the context as broadcast multiply-sums over the head dim / the K points. Those two are
+        in one batched product that adds the bias (row-blocked: :data:`KV_ROW_BLOCKS`), the RMS norm as one
+        op, and the scores and the context as broadcast multiply-sums over the head dim / the K points. Those two are
         ``(N_h B)`` products of ``K x e`` by ``e`` (e = 16, K = 8): as batched matrix products they ran
         as tens of thousands of tiny GEMMs, the largest share of the encoder's GPU time; as elementwise
         work they are memory-bound and cheap. The FLOPs are the same (:func:`deltaloco.flops.count_flops`
@@ -221,9 +225,14 @@ class DeformableAttentionLayer(nn.Module):
         here)."""
         b, h, k, d = tokens.shape
         e = self.head_dim
-        weight = torch.cat((self.w_k, self.w_v), dim=-1)  # (N_h, D, 2e)
-        bias = torch.cat((self.b_k, self.b_v), dim=-1)  # (N_h, 1, 2e)
-        per_head = tokens.transpose(0, 1).reshape(h, b * k, d)
+        # Each head's B*K token rows in `blocks` row blocks, the head's weight repeated per block: the
+        # weight gradient is then (N_h blocks) small products plus a sum over the blocks, instead of N_h
+        # products with a B*K-long reduction (a few thread blocks each, on a GPU the slowest kernels of
+        # the step).
+        blocks = math.gcd(b * k, KV_ROW_BLOCKS)
+        weight = torch.cat((self.w_k, self.w_v), dim=-1).repeat_interleave(blocks, 0)  # (N_h s, D, 2e)
+        bias = torch.cat((self.b_k, self.b_v), dim=-1).repeat_interleave(blocks, 0)  # (N_h s, 1, 2e)
+        per_head = tokens.transpose(0, 1).reshape(h * blocks, b * k // blocks, d)
         keys, values = torch.baddbmm(bias, per_head, weight).view(h, b, k, 2 * e).split(e, dim=-1)
         values = F.rms_norm(values, (e,), eps=RMS_EPS)
         q = query.view(b, h, e).transpose(0, 1).unsqueeze(2)  # (N_h, B, 1, e)
