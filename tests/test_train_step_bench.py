@@ -145,3 +145,33 @@ def test_merge_keeps_earlier_rows_that_this_run_did_not_measure(tmp_path, one_th
     assert measured == {("minibatch", "8x6"), ("encoder", "8x6"), ("encoder", "10x6"), ("minibatch", "10x6")}
     assert (joined / "train_step.png").is_file()
     assert "## One PPO mini-batch update" in (joined / "train_step.md").read_text()
+
+
+def test_merge_renames_a_label_that_an_earlier_run_defined_otherwise():
+    from deltaloco.bench.train_step_report import merge_rows, render_markdown
+
+    def run(commit, overrides, seconds):
+        meta = {"card": "X", "device": "cuda", "commit": commit, "date": "d", "command": f"c {commit}"}
+        meta |= {"batch": 24_576, "envs": 4096, "steps": 24}
+        meta["variants"] = {"tf32": {"overrides": overrides, "encoders": ["ame"], "maps": None}}
+        row = {"part": "minibatch", "encoder": "ame", "map": "26x16", "variant": "tf32", "seconds": seconds}
+        return {"meta": meta, "rows": [row]}
+
+    new, old = (
+        run("b", ["encoder.attention=folded", "train.matmul_precision=high"], 0.1),
+        run("a", ["x=1"], 0.2),
+    )
+    new["rows"][0]["part"] = "encoder"
+    rows, meta = merge_rows([old], new["rows"], new["meta"])
+    assert {(r["part"], r["variant"], r["run"]) for r in rows} == {
+        ("encoder", "tf32", 0),
+        ("minibatch", "tf32-run1", 1),
+    }
+    assert meta["variants"]["tf32"]["overrides"][0] == "encoder.attention=folded"
+    assert meta["variants"]["tf32-run1"]["overrides"] == ["x=1"]
+    assert "| tf32-run1 | `x=1` (only ame) |" in render_markdown(rows, meta)
+    # the same definition keeps its label
+    rows, meta = merge_rows(
+        [run("a", new["meta"]["variants"]["tf32"]["overrides"], 0.2)], new["rows"], new["meta"]
+    )
+    assert {r["variant"] for r in rows} == {"tf32"} and list(meta["variants"]) == ["tf32"]

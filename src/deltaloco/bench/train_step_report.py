@@ -200,7 +200,9 @@ RUN_KEYS = ("command", "card", "device", "commit", "date")
 def merge_rows(earlier: Sequence[dict], rows: Sequence[dict], meta: dict | None) -> tuple[list[dict], dict]:
     """This run's rows (``meta`` None: no run of its own) and, from ``earlier`` ``train_step.json``
     contents in order, the rows of every part x encoder x map that nothing before measured (so no table
-    row mixes two runs). Each row gets ``run``: its index in the returned meta's ``runs``."""
+    row mixes two runs). Each row gets ``run``: its index in the returned meta's ``runs``. A variant label
+    that an earlier file defines with other overrides than a later one is renamed ``<label>-run<i>`` in
+    the earlier file's rows (``i``: its first run's index), so a column never holds two definitions."""
     runs = [] if meta is None else [{k: meta.get(k) for k in RUN_KEYS}]
     variants = {} if meta is None else dict(meta.get("variants", {}))
     out = [{**r, "run": 0} for r in rows]
@@ -215,11 +217,21 @@ def merge_rows(earlier: Sequence[dict], rows: Sequence[dict], meta: dict | None)
             if run not in runs:
                 runs.append(run)
             index[i] = runs.index(run)
+        # a label an earlier file defines otherwise (other overrides or scope) is renamed for its rows
+        rename = {}
         for label, v in old_meta.get("variants", {}).items():
-            variants.setdefault(label, v)
+            if label in variants and variants[label] != v:
+                rename[label] = next(
+                    f"{label}-run{j}"
+                    for j in range(min(index.values()), 1 << 30)
+                    if f"{label}-run{j}" not in variants
+                )
+            variants.setdefault(rename.get(label, label), v)
         for r in old_rows:
             if (r["part"], r["encoder"], r["map"]) not in taken:
-                out.append({**r, "run": index[r.get("run", 0)]})
+                out.append(
+                    {**r, "variant": rename.get(r["variant"], r["variant"]), "run": index[r.get("run", 0)]}
+                )
         taken |= {(r["part"], r["encoder"], r["map"]) for r in old_rows}
     return out, {**(meta or {}), "variants": variants, "runs": runs}
 
