@@ -34,7 +34,10 @@ train:
   runner:
     num_steps_per_env: 24
     save_interval: 500        # checkpoint every this many iterations (and at the end)
-    check_for_nan: true
+    # rsl-rl's own NaN check after every env step syncs the host once per observation group, rewards and
+    # dones (~4 syncs a rollout step); the env checks observations and rewards itself every
+    # env.nan_check_interval steps on cuda (every step on the CPU) with one sync and names the term.
+    check_for_nan: false
     obs_groups:
       actor: [policy]         # noisy observation
       critic: [critic]        # clean observation

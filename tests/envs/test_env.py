@@ -96,6 +96,19 @@ def test_nan_observation_raises_named_error(env):
         check_finite(env._obs, env.num_cells)
 
 
+def test_nan_reward_raises_named_error_in_the_same_single_sync(env):
+    from deltaloco.envs import check_finite
+    from deltaloco.envs.sync_guard import count_host_syncs
+
+    obs, rewards = env._obs.apply(torch.zeros_like), torch.zeros(env.num_envs)  # finite
+    with count_host_syncs() as syncs:
+        check_finite(obs, env.num_cells, rewards)
+    assert dict(syncs) == {"Tensor.__bool__": 1}
+    rewards[1] = float("inf")
+    with pytest.raises(NonFiniteObservationError, match=r"reward is not finite \(NaN/inf\) in env 1; 1 env"):
+        check_finite(obs, env.num_cells, rewards)
+
+
 def _state_tensors(env):
     """Every tensor the env, its managers and its curriculum keep between steps, by dotted name."""
     owners = {

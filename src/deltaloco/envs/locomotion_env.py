@@ -321,7 +321,7 @@ class LocomotionEnv(VecEnv):
         self._steps_taken += 1
         if self._steps_taken % self.nan_check_interval == 0:
             with self._part("nan_check"):
-                check_finite(self._obs, self.num_cells)
+                check_finite(self._obs, self.num_cells, self.reward_buf)
         with self._part("outputs"):
             log = dict(zip(self.rewards.log_names, self.rewards.log_values.clone().unbind(0)))
             log.update(zip(self.terminations.log_names, self.terminations.log_values.clone().unbind(0)))

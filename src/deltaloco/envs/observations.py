@@ -100,14 +100,16 @@ def build_observations(
 
 
 class NonFiniteObservationError(ValueError):
-    """An observation contains NaN or inf; the message names the group, env index and term."""
+    """An observation (or reward) contains NaN or inf; the message names the group, env index and term."""
 
 
-def check_finite(obs: TensorDict, num_cells: int) -> None:
-    """Raise :class:`NonFiniteObservationError` naming the first bad (group, env, term); one host sync when
-    every value is finite (the usual case), more only to name the culprit."""
+def check_finite(obs: TensorDict, num_cells: int, rewards: torch.Tensor | None = None) -> None:
+    """Raise :class:`NonFiniteObservationError` naming the first bad (group, env, term), or the first env
+    whose ``rewards (N,)`` are not finite; one host sync when every value is finite (the usual case), more
+    only to name the culprit."""
     groups = list(obs.items())
-    if bool(torch.stack([torch.isfinite(x).all() for _, x in groups]).all()):
+    tensors = [x for _, x in groups] + ([] if rewards is None else [rewards])
+    if bool(torch.stack([torch.isfinite(x).all() for x in tensors]).all()):
         return
     slices = term_slices(num_cells)
     for group, x in groups:
@@ -121,3 +123,8 @@ def check_finite(obs: TensorDict, num_cells: int) -> None:
             f"observation group '{group}' is not finite (NaN/inf) in env {env}, term '{term}' "
             f"(column {col}); {n_bad} env(s) affected"
         )
+    bad = ~torch.isfinite(rewards)
+    raise NonFiniteObservationError(
+        f"reward is not finite (NaN/inf) in env {int(bad.nonzero()[0, 0])}; {int(bad.sum())} env(s) affected "
+        "(the observations are finite: a reward term's arithmetic, env.rewards)"
+    )
