@@ -61,6 +61,11 @@ class StopRequested(TrainingStopped):
         super().__init__(iteration, f"stop requested ({why})")
 
 
+class NonFiniteModelError(RuntimeError):
+    """The actor's or critic's parameters are not finite at a checkpoint: nothing is saved (a NaN that
+    reached the update between two of the env's periodic checks must not become the latest checkpoint)."""
+
+
 Evaluator = Callable[..., Mapping[str, float]]
 """``evaluator(policy=actor, iteration=it) -> {terrain_name: stage-10 success rate in [0, 1]}``."""
 
@@ -326,6 +331,7 @@ class DeltaRunner(OnPolicyRunner):
         (rank 0 only)."""
         if not self.is_main:
             return
+        self._check_finite_parameters(Path(path).name)
         target = self.run.checkpoint_dir / Path(path).name
         target.parent.mkdir(parents=True, exist_ok=True)
         infos = dict(infos or {})
@@ -337,6 +343,22 @@ class DeltaRunner(OnPolicyRunner):
         status["last_checkpoint"] = str(target.relative_to(self.run_dir))
         status["last_checkpoint_iteration"] = self.current_learning_iteration
         self.run.write_status(status)
+
+    def _check_finite_parameters(self, name: str) -> None:
+        """Raise :class:`NonFiniteModelError` naming the first non-finite parameter (one host sync)."""
+        named = [
+            (f"{role}.{n}", p)
+            for role in ("actor", "critic")
+            for n, p in getattr(self.alg, role).named_parameters()
+        ]
+        if bool(torch.stack([torch.isfinite(p).all() for _, p in named]).all()):
+            return
+        bad = next(n for n, p in named if not bool(torch.isfinite(p).all()))
+        last = self.logger.status.get("last_checkpoint")  # type: ignore[attr-defined]
+        raise NonFiniteModelError(
+            f"not saving {name}: parameter {bad} is not finite (NaN/inf); the latest checkpoint is still "
+            f"{last or 'none'}"
+        )
 
     def load(
         self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
