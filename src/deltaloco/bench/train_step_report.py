@@ -168,6 +168,8 @@ def plot(rows: Sequence[dict], meta: dict, path: Path) -> Path:
 
     parts = [p for p in TITLES if any(r["part"] == p and _value(r, p) for r in rows)]
     variants = _variants(rows, meta)
+    # one colour per variant across the panels; a panel's legend names only the variants it draws
+    colours = dict(zip(variants, plt.get_cmap("tab20" if len(variants) > 10 else "tab10").colors))
     fig, axes = plt.subplots(1, max(1, len(parts)), figsize=(4.5 * max(1, len(parts)), 4.2), squeeze=False)
     for ax, part in zip(axes[0], parts):
         keys = _keys(rows, part)
@@ -180,7 +182,8 @@ def plot(rows: Sequence[dict], meta: dict, path: Path) -> Path:
                 if value:
                     xs.append(k + (i - (len(variants) - 1) / 2) * width)
                     ys.append(value)
-            ax.bar(xs, ys, width=width, label=v)
+            if ys:
+                ax.bar(xs, ys, width=width, label=v, color=colours[v])
         ax.set_xticks(range(len(keys)), [f"{e}\n{m}" for e, m in keys], fontsize=7, rotation=45, ha="right")
         ax.set_yscale("log")
         ax.set_title(TITLES[part], fontsize=9)
@@ -189,7 +192,8 @@ def plot(rows: Sequence[dict], meta: dict, path: Path) -> Path:
     runs = meta.get("runs") or [meta]
     cards = ", ".join(sorted({str(r.get("card")) for r in runs}))
     commits = ", ".join(sorted({str(r.get("commit"))[:10] for r in runs}))
-    fig.suptitle(f"{cards} | commit {commits} | {runs[0].get('date')}", fontsize=9)
+    dates = ", ".join(sorted({str(r.get("date")) for r in runs}))
+    fig.suptitle(f"{cards} | commit {commits} | {dates}", fontsize=9)
     fig.tight_layout()
     return save(fig, path, dpi=110)
 
