@@ -21,7 +21,6 @@ for d in "$src"/timing/*/; do
 done
 # an arm that failed before its first iteration has only its log (session.sh timing): its last error line
 # goes into the README, the log beside it as <name>.failed.log
-shopt -s nullglob
 for log in "$src"/timing/*.log; do
   name=$(basename "$log" .log)
   [[ -d $src/timing/$name ]] && continue

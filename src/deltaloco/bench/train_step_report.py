@@ -225,11 +225,10 @@ def merge_rows(earlier: Sequence[dict], rows: Sequence[dict], meta: dict | None)
         rename = {}
         for label, v in old_meta.get("variants", {}).items():
             if label in variants and variants[label] != v:
-                rename[label] = next(
-                    f"{label}-run{j}"
-                    for j in range(min(index.values()), 1 << 30)
-                    if f"{label}-run{j}" not in variants
-                )
+                j = min(index.values())
+                while f"{label}-run{j}" in variants:
+                    j += 1
+                rename[label] = f"{label}-run{j}"
             variants.setdefault(rename.get(label, label), v)
         for r in old_rows:
             if (r["part"], r["encoder"], r["map"]) not in taken:

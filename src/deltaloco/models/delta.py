@@ -217,12 +217,12 @@ class DeformableAttentionLayer(nn.Module):
     def attend_fused(self, query: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`attend` in fewer kernels, with the same products and sums: keys and values of every head
         in one batched product that adds the bias (row-blocked: :data:`KV_ROW_BLOCKS`), the RMS norm as one
-        op, and the scores and the context as broadcast multiply-sums over the head dim / the K points. Those two are
-        ``(N_h B)`` products of ``K x e`` by ``e`` (e = 16, K = 8): as batched matrix products they ran
-        as tens of thousands of tiny GEMMs, the largest share of the encoder's GPU time; as elementwise
-        work they are memory-bound and cheap. The FLOPs are the same (:func:`deltaloco.flops.count_flops`
-        counts the architecture on the reference path; the profiler's matrix-product count sees fewer
-        here)."""
+        op, and the scores and the context as broadcast multiply-sums over the head dim / the K points.
+        Those two are ``(N_h B)`` products of ``K x e`` by ``e`` (e = 16, K = 8): as batched matrix
+        products they ran as tens of thousands of tiny GEMMs, the largest share of the encoder's GPU time;
+        as elementwise work they are memory-bound and cheap. The FLOPs are the same
+        (:func:`deltaloco.flops.count_flops` counts the architecture on the reference path; the profiler's
+        matrix-product count sees fewer here)."""
         b, h, k, d = tokens.shape
         e = self.head_dim
         # Each head's B*K token rows in `blocks` row blocks, the head's weight repeated per block: the

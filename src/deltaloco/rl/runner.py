@@ -125,6 +125,13 @@ class RunLogger(Logger):
         self._reward_sum += rewards.float().mean()
         self._reward_steps += 1
 
+    def _start_iteration(self) -> None:
+        """Empty the per-iteration statistics (episode extras, reward sum, ended episodes)."""
+        self.ep_extras.clear()
+        self._reward_sum.zero_()
+        self._ended.zero_()
+        self._reward_steps = 0
+
     def log(
         self,
         it: int,
@@ -142,10 +149,7 @@ class RunLogger(Logger):
         stop = runner.stop_reason() if it < total_it - 1 else None
         if not runner.is_main:
             # Ranks > 0 keep no records; their statistics only feed the shared gradient.
-            self.ep_extras.clear()
-            self._reward_sum.zero_()
-            self._ended.zero_()
-            self._reward_steps = 0
+            self._start_iteration()
             if stop is not None:
                 raise runner.stop_exception(it, stop)
             return
@@ -205,10 +209,7 @@ class RunLogger(Logger):
         if (it - start_it) % runner.print_every == 0 or it == total_it - 1:
             types = list(getattr(curriculum, "terrain_types", ()))
             print(progress_line(row, total_it, self.progress.eta(it), types), flush=True)
-        self.ep_extras.clear()
-        self._reward_sum.zero_()
-        self._ended.zero_()
-        self._reward_steps = 0
+        self._start_iteration()
         if stop is not None:
             runner.save(str(runner.run.checkpoint_path(it)))
             raise runner.stop_exception(it, stop)
