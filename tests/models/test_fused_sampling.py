@@ -13,7 +13,7 @@ from deltaloco import flops
 from deltaloco.config import resolve_execution
 from deltaloco.flops import count_flops
 from deltaloco.models.common import instantiate_encoder
-from deltaloco.models.delta import SAMPLERS, DeltaEncoder
+from deltaloco.models.delta import KV_ROW_BLOCKS, SAMPLERS, DeltaEncoder, kv_row_blocks
 from deltaloco.models.fused_sampling import fused_patch_inputs
 from deltaloco.models.patch_sampling import (
     centre_relative,
@@ -305,20 +305,30 @@ def test_auto_sampler_is_the_reference_on_the_cpu_and_fused_on_cuda():
     assert auto.for_export().sampler == "reference"
 
 
-def test_fused_sampler_traces_under_compile():
+@pytest.mark.parametrize("dynamic", [False, True])
+def test_fused_sampler_traces_under_compile(dynamic):
+    # dynamic=True: the batch is symbolic, as torch.compile makes it once a second batch size comes (the
+    # rollout's and the update's); fullgraph=True fails on any graph break (math.gcd of the batch was one)
     torch.manual_seed(0)
     ref = DeltaEncoder(**GEO, num_layers=2)  # two layers: a scout layer and the adaptive final one
     randomise_offset_heads(ref, scale=1.0)
     fused = copy.deepcopy(ref)
     fused.sampler = "fused"
-    proprio, elevation_map = fresh_inputs(named_map("std"), batch=3, seed=4)
-    expected = ref(proprio, elevation_map)
-    compiled = torch.compile(fused, backend="aot_eager", fullgraph=True)
-    got = compiled(proprio, elevation_map)
-    assert (got - expected).abs().max() < 1e-5
-    grads = torch.autograd.grad(got.square().sum(), list(fused.parameters()))
-    want = torch.autograd.grad(expected.square().sum(), list(ref.parameters()))
-    assert max(float((a - b).abs().max()) for a, b in zip(grads, want)) < 1e-5
+    compiled = torch.compile(fused, backend="aot_eager", fullgraph=True, dynamic=dynamic)
+    for batch in (3, 8) if dynamic else (3,):
+        proprio, elevation_map = fresh_inputs(named_map("std"), batch=batch, seed=4)
+        got = compiled(proprio, elevation_map)
+        assert (got - ref(proprio, elevation_map)).abs().max() < 1e-5
+        # gradients against the eager fused path (the same sums; at batch 8 float32 rounding alone puts
+        # both 4e-5 from the float64 gradient of up to 50, which the equivalence tests above bound)
+        eager = fused(proprio, elevation_map)
+        grads = torch.autograd.grad(got.square().sum(), list(fused.parameters()))
+        want = torch.autograd.grad(eager.square().sum(), list(fused.parameters()))
+        assert max(float((a - b).abs().max()) for a, b in zip(grads, want)) < 1e-5
+
+
+def test_kv_row_blocks_is_the_largest_power_of_two_divisor_up_to_the_bound():
+    assert [kv_row_blocks(r) for r in (1, 3, 8, 24, 64, 96, 196_608)] == [1, 1, 8, 8, 64, 32, KV_ROW_BLOCKS]
 
 
 def test_expanded_upstream_gradients_and_centres_are_read_through_their_strides():

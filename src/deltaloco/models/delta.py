@@ -40,7 +40,17 @@ from deltaloco.obs_layout import MapSpec
 
 KV_ROW_BLOCKS = 64
 """At most this many row blocks per head in :meth:`DeformableAttentionLayer.attend_fused`'s keys/values
-product (the largest power-of-two divisor of ``B*K`` up to it)."""
+product (a power of two; :func:`kv_row_blocks`)."""
+
+
+def kv_row_blocks(rows: int) -> int:
+    """The largest power-of-two divisor of ``rows`` up to :data:`KV_ROW_BLOCKS`, found by halving: with
+    ``rows`` symbolic (``torch.compile`` with dynamic shapes) each test becomes a guard on its
+    divisibility, where ``math.gcd`` broke the graph (and a compiled step into many)."""
+    blocks = KV_ROW_BLOCKS
+    while rows % blocks != 0:
+        blocks //= 2
+    return blocks
 
 
 def base_grid_shape(num_points: int, aspect: float) -> tuple[int, int]:
@@ -229,7 +239,7 @@ class DeformableAttentionLayer(nn.Module):
         # weight gradient is then (N_h blocks) small products plus a sum over the blocks, instead of N_h
         # products with a B*K-long reduction (a few thread blocks each, on a GPU the slowest kernels of
         # the step).
-        blocks = math.gcd(b * k, KV_ROW_BLOCKS)
+        blocks = kv_row_blocks(b * k)
         weight = torch.cat((self.w_k, self.w_v), dim=-1).repeat_interleave(blocks, 0)  # (N_h s, D, 2e)
         bias = torch.cat((self.b_k, self.b_v), dim=-1).repeat_interleave(blocks, 0)  # (N_h s, 1, 2e)
         per_head = tokens.transpose(0, 1).reshape(h * blocks, b * k // blocks, d)
