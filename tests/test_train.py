@@ -174,6 +174,7 @@ def _check_metrics(run_dir, iterations):
         "reward_per_step",
         "loss/value",
         "env_steps",
+        "Host/load_1min",  # deltaloco.rl.logging.ResourceProbe (the Memory/ columns are cuda's)
     ):
         assert df[col].map(math.isfinite).all(), col
     stage_cols = [c for c in df.columns if c.startswith("curriculum/stage/")]
@@ -202,15 +203,18 @@ def test_two_iteration_training(tmp_path, encoder, capsys):
 @needs_env
 @pytest.mark.slow
 def test_same_seed_trains_the_same_run_on_the_cpu(tmp_path):
-    """Two CPU runs of one config and seed log the same numbers (every column but the timings) and save
-    the same weights; another seed does not. (The 402-iteration flat-ground DELTA arm repeated at another
-    commit matched it exactly through iteration 213: docs/experiments.md.)"""
+    """Two CPU runs of one config and seed log the same numbers (every column but the timings and the
+    host's load) and save the same weights; another seed does not. (The 402-iteration flat-ground DELTA
+    arm repeated at another commit matched it exactly through iteration 213: docs/experiments.md.)"""
     dirs = [
         train(_smoke(tmp_path, "encoder=mlp", f"seed={seed}", f"train.run_name={name}"))
         for name, seed in (("a", 0), ("b", 0), ("c", 1))
     ]
     frames = [pd.read_csv(d / "metrics.csv") for d in dirs]
-    timing = [c for c in frames[0].columns if c.startswith("time_") or c == "steps_per_s"]
+    # timings and the machine's state (ResourceProbe's Host/ and Memory/ columns) are not the run's numbers
+    timing = [
+        c for c in frames[0].columns if c.startswith(("time_", "Host/", "Memory/")) or c == "steps_per_s"
+    ]
     a, b, c = (f.drop(columns=timing) for f in frames)
     pd.testing.assert_frame_equal(a, b)
     assert not a.equals(c)

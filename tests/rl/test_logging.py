@@ -134,3 +134,16 @@ def test_the_run_logger_sums_ended_episodes_on_the_device_like_a_per_episode_acc
     assert logger.cur_reward_sum.tolist() == pytest.approx(returns, rel=1e-5, abs=1e-5)
     assert logger.cur_episode_length.tolist() == lengths
     assert len(logger.ep_extras) == steps
+
+
+def test_the_resource_probe_reports_host_load_and_steal_and_no_device_memory_on_the_cpu():
+    from deltaloco.rl.logging import ResourceProbe
+
+    probe = ResourceProbe("cpu")
+    sum(i * i for i in range(200_000))  # some CPU time between the two readings
+    row = probe.row()
+    assert not any(k.startswith("Memory/") for k in row)  # cuda only
+    assert row["Host/load_1min"] >= 0.0
+    assert 0.0 <= row["Host/cpu_steal"] <= 1.0
+    again = probe.row()  # each row covers the time since the previous one
+    assert set(again) <= set(row)

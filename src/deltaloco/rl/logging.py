@@ -1,4 +1,5 @@
-"""Progress lines and the external log writers (the run's own files: :mod:`deltaloco.rundir`).
+"""Progress lines, the per-iteration resource columns and the external log writers (the run's own files:
+:mod:`deltaloco.rundir`).
 
 Log writers are chosen by ``conf/logger/<name>.yaml`` (rsl-rl's ``cfg["logger"]``): ``none``
 (:class:`NullWriter`), ``tensorboard`` (rsl-rl's SummaryWriter) or ``wandb`` (:class:`WandbWriter`).
@@ -13,6 +14,7 @@ from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
+import torch
 from omegaconf import OmegaConf
 from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.wandb_log_writer import WandbLogWriter
@@ -113,6 +115,68 @@ class WandbWriter(WandbLogWriter):
         else:
             out.update(url=self.run.url)
             out["message"] = f"W&B run: {self.run.url}"
+        return out
+
+
+def _cpu_ticks() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs since boot from ``/proc/stat`` (None where there is none)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    # user nice system idle iowait irq softirq steal [guest guest_nice: already counted in user/nice]
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+class ResourceProbe:
+    """What else shaped an iteration's time, for ``metrics.csv``: where the host's CPUs went and, on
+    cuda, the device memory. Read on the host without a device sync, once per iteration (:meth:`row`).
+
+    - ``Host/load_1min``: the machine's 1-minute load average (other processes on the host);
+      ``Host/cpu_steal``: the fraction of CPU time since the last row that the hypervisor gave to other
+      machines (Linux; a noisy neighbour slows a step that is bound by kernel launches).
+    - ``Memory/reserved_gib``: what torch's caching allocator holds; ``Memory/peak_allocated_gib``: the
+      most torch tensors held at once since the last row; ``Memory/device_used_gib``: the whole device's
+      use (torch, warp/newton, the CUDA context and any other process); ``Memory/alloc_retries``: times
+      since the last row that the allocator freed its cache and retried a ``cudaMalloc`` (each one waits
+      for the device: a step near the memory limit slows down this way without failing).
+    """
+
+    def __init__(self, device: str | torch.device) -> None:
+        self.device = torch.device(device)
+        self.cuda = self.device.type == "cuda" and torch.cuda.is_available()
+        self._ticks = _cpu_ticks()
+        self._retries = self._alloc_retries()
+
+    def _alloc_retries(self) -> int:
+        if not self.cuda:
+            return 0
+        return int(torch.cuda.memory_stats(self.device).get("num_alloc_retries", 0))
+
+    def row(self) -> dict[str, float]:
+        """The columns above for the iteration since the previous call (or since construction)."""
+        out: dict[str, float] = {}
+        if hasattr(os, "getloadavg"):
+            out["Host/load_1min"] = os.getloadavg()[0]
+        ticks = _cpu_ticks()
+        if ticks is not None and self._ticks is not None and ticks[1] > self._ticks[1]:
+            out["Host/cpu_steal"] = (ticks[0] - self._ticks[0]) / (ticks[1] - self._ticks[1])
+        self._ticks = ticks
+        if self.cuda:
+            gib = float(1 << 30)
+            free, total = torch.cuda.mem_get_info(self.device)
+            retries = self._alloc_retries()
+            out.update(
+                {
+                    "Memory/reserved_gib": torch.cuda.memory_reserved(self.device) / gib,
+                    "Memory/peak_allocated_gib": torch.cuda.max_memory_allocated(self.device) / gib,
+                    "Memory/device_used_gib": (total - free) / gib,
+                    "Memory/alloc_retries": float(retries - self._retries),
+                }
+            )
+            self._retries = retries
+            torch.cuda.reset_peak_memory_stats(self.device)
         return out
 
 

@@ -32,7 +32,7 @@ from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
 from deltaloco.models.terrain_model import compile_models
-from deltaloco.rl.logging import Progress, progress_line
+from deltaloco.rl.logging import Progress, ResourceProbe, progress_line
 from deltaloco.rundir import MetricsTable, RunDir
 
 
@@ -91,6 +91,7 @@ class RunLogger(Logger):
         self._reward_steps = 0
         # ended episodes this iteration: (sum of returns, sum of lengths [steps], count), on the device
         self._ended = torch.zeros(3, dtype=torch.float64, device=self.device)
+        self.resources = ResourceProbe(self.device)  # host and device-memory columns of each row
 
     def init_logging_writer(self) -> None:
         """rsl-rl's writer set-up; a writer that can say where its files go (``record()``: W&B's offline
@@ -173,6 +174,7 @@ class RunLogger(Logger):
             "episode_length": ended_length / ended if ended else None,
         }
         row.update({f"loss/{k}": float(v) for k, v in loss_dict.items()})
+        row.update(self.resources.row())  # collect + learn of this iteration (before any evaluation)
         keys = dict.fromkeys(k for ep in self.ep_extras for k in ep)
         for key in keys:
             name = key.lstrip("/") if "/" in key else f"episode/{key}"
