@@ -37,8 +37,9 @@ cuda_graph: auto
 cuda_graph_warmup: 3       # plain steps before capture
 nan_check_interval: 100    # on cuda, check observations for NaN every k steps (every step on cpu)
 debug: false               # true: NaN check every step on every device
-# warp kernels for both elevation maps and the per-substep state update (false: the torch reference; the
-# same numbers to float32 rounding, docs/environment.md)
+
+# warp kernels for both elevation maps, the per-substep state update and the reward terms (false: the torch
+# reference; the same numbers to float32 rounding, docs/environment.md)
 fused_kernels: true
 full_orientation: true     # map points in the full base frame (false: heading frame, see docs/environment.md)
 

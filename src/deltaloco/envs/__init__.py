@@ -130,6 +130,7 @@ def make_env(
             failure_penalty=float(reward_cfg["failure_penalty"]),
             num_envs=n,
             device=device,
+            fused=fused,
         ),
         terminations=TerminationManager(failures=container["terminations"], num_envs=n, device=device),
         commands=CommandSampler(num_envs=n, device=device, **container["commands"]),

@@ -144,6 +144,10 @@ class RewardManager:
         failure_penalty: added on failure (paper: -50).
         num_envs: N.
         device: torch device.
+        fused: accumulate the terms with one warp launch per substep
+            (:class:`~deltaloco.envs.reward_kernels.FusedRewardTerms`) where every term has a kernel
+            counterpart; the torch terms otherwise, and always when False. Same terms, float32 rounding
+            aside (``env.fused_kernels``).
     """
 
     def __init__(
@@ -155,6 +159,7 @@ class RewardManager:
         failure_penalty: float = -50.0,
         num_envs: int,
         device: torch.device | str = "cpu",
+        fused: bool = False,
     ) -> None:
         self.positive = _build_terms(positive, +1)
         self.negative = _build_terms(negative, -1)
@@ -175,11 +180,20 @@ class RewardManager:
         self.log_names += ["Reward/positive_sum", "Reward/negative_sum", "Reward/total"]
         self.log_values = torch.zeros(len(self.log_names), device=self.device)
         """Env-mean of each weighted term, of r_pos, r_neg and r, for the last policy step; static storage."""
+        self.fused = None
+        """The warp accumulation in use (None: the torch terms)."""
+        if fused:
+            from deltaloco.envs.reward_kernels import FusedRewardTerms
+
+            self.fused = FusedRewardTerms.of(self.positive + self.negative, self.device)
 
     def accumulate(self, env: Any) -> None:
         """Add the weighted terms of the current substep state."""
-        vals = [w * fn(env) for _, w, fn in self.positive] + [w * fn(env) for _, w, fn in self.negative]
-        self._sums.add_(torch.stack(vals))
+        if self.fused is not None:
+            self.fused.accumulate(env, self._sums)
+        else:
+            vals = [w * fn(env) for _, w, fn in self.positive] + [w * fn(env) for _, w, fn in self.negative]
+            self._sums.add_(torch.stack(vals))
         self._count.add_(1.0)
 
     def compute(self, failed: torch.Tensor) -> torch.Tensor:

@@ -92,6 +92,12 @@ class HeightQuery:
         bottom = h10 + (h11 - h10) * fu
         return top + (bottom - top) * fv
 
+    @property
+    def steppable_cells(self) -> torch.Tensor:
+        """The table :meth:`steppable_at` reads: ``(ny * nx,) bool``, row-major (cell ``(i, j)`` at
+        ``i * nx + j``)."""
+        return self._s
+
     def steppable_at(self, xy: torch.Tensor) -> torch.Tensor:
         """Steppability of the grid point nearest to each world point ``xy (..., 2)`` [m] -> ``(...)`` bool."""
         u, v = self._grid(xy)
