@@ -147,3 +147,47 @@ def test_the_resource_probe_reports_host_load_and_steal_and_no_device_memory_on_
     assert 0.0 <= row["Host/cpu_steal"] <= 1.0
     again = probe.row()  # each row covers the time since the previous one
     assert set(again) <= set(row)
+
+
+def test_gpu_telemetry_is_absent_without_cuda_and_decodes_what_nvml_answers():
+    import ctypes
+
+    from deltaloco.nvml import NVML_ERROR_INSUFFICIENT_SIZE, GpuTelemetry
+    from deltaloco.rl.logging import ResourceProbe
+
+    assert GpuTelemetry.open("cpu") is None and ResourceProbe("cpu").gpu is None
+    if not torch.cuda.is_available():
+        assert GpuTelemetry.open("cuda") is None
+
+    class Driver:
+        """NVML's C calling convention for the five readings: status code, value through a pointer.
+        This one exports only the older throttle-reasons name and refuses the power reading."""
+
+        def nvmlDeviceGetClockInfo(self, handle, clock_type, out):  # noqa: N802 - NVML's names
+            assert clock_type == 1  # NVML_CLOCK_SM
+            out._obj.value = 1755
+            return 0
+
+        def nvmlDeviceGetCurrentClocksThrottleReasons(self, handle, out):  # noqa: N802
+            out._obj.value = 0x4 | 0x40  # SW power cap | SW thermal slowdown
+            return 0
+
+        def nvmlDeviceGetTemperature(self, handle, sensor, out):  # noqa: N802
+            out._obj.value = 71
+            return 0
+
+        def nvmlDeviceGetPowerUsage(self, handle, out):  # noqa: N802
+            return 3  # NVML_ERROR_NOT_SUPPORTED
+
+        def nvmlDeviceGetComputeRunningProcesses_v3(self, handle, count, infos):  # noqa: N802
+            assert infos is None
+            count._obj.value = 2
+            return NVML_ERROR_INSUFFICIENT_SIZE
+
+    row = GpuTelemetry(Driver(), ctypes.c_void_p()).read()
+    assert row == {
+        "GPU/sm_clock_mhz": 1755.0,
+        "GPU/throttle_reasons": float(0x44),
+        "GPU/temperature_c": 71.0,
+        "GPU/processes": 2.0,
+    }

@@ -20,6 +20,8 @@ from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.wandb_log_writer import WandbLogWriter
 from torch.utils.tensorboard import SummaryWriter
 
+from deltaloco.nvml import GpuTelemetry
+
 
 class NullWriter(LogWriter):
     """Writes nothing (``logger=none``); metrics.csv is still written by the training logger."""
@@ -141,6 +143,9 @@ class ResourceProbe:
       use (torch, warp/newton, the CUDA context and any other process); ``Memory/alloc_retries``: times
       since the last row that the allocator freed its cache and retried a ``cudaMalloc`` (each one waits
       for the device: a step near the memory limit slows down this way without failing).
+    - ``GPU/sm_clock_mhz``, ``GPU/throttle_reasons``, ``GPU/temperature_c``, ``GPU/power_w``,
+      ``GPU/processes``: NVML's reading at the end of the iteration (:class:`deltaloco.nvml.GpuTelemetry`;
+      a throttled clock, or another process on the device, slows a step without any change of ours).
     """
 
     def __init__(self, device: str | torch.device) -> None:
@@ -148,6 +153,7 @@ class ResourceProbe:
         self.cuda = self.device.type == "cuda" and torch.cuda.is_available()
         self._ticks = _cpu_ticks()
         self._retries = self._alloc_retries()
+        self.gpu = GpuTelemetry.open(self.device) if self.cuda else None
 
     def _alloc_retries(self) -> int:
         if not self.cuda:
@@ -177,6 +183,8 @@ class ResourceProbe:
             )
             self._retries = retries
             torch.cuda.reset_peak_memory_stats(self.device)
+        if self.gpu is not None:
+            out.update(self.gpu.read())
         return out
 
 
