@@ -169,7 +169,7 @@ def test_gpu_telemetry_is_absent_without_cuda_and_decodes_what_nvml_answers():
             return 0
 
         def nvmlDeviceGetCurrentClocksThrottleReasons(self, handle, out):  # noqa: N802
-            out._obj.value = 0x4 | 0x40  # SW power cap | SW thermal slowdown
+            out._obj.value = 0x4 | 0x40  # SW power cap | HW thermal slowdown
             return 0
 
         def nvmlDeviceGetTemperature(self, handle, sensor, out):  # noqa: N802
