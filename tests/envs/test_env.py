@@ -330,7 +330,16 @@ def test_the_step_makes_no_host_sync(env):
     with count_host_syncs() as probe:  # the guard itself sees a Python branch and a mask index
         x = torch.arange(3.0)
         _ = bool(x.sum() > 0), x[x > 0]
-    assert probe == {"Tensor.__bool__": 1, "Tensor[bool mask]": 1}
+        # host data onto a device (a blocking copy: on cuda it waits for the stream); not without a device,
+        # nor a tensor already on one
+        _ = torch.tensor(3, device=x.device), torch.as_tensor([1.0], device=x.device), torch.tensor(3)
+        _ = torch.as_tensor(x, device=x.device)
+    assert probe == {
+        "Tensor.__bool__": 1,
+        "Tensor[bool mask]": 1,
+        "torch.tensor(device=)": 1,
+        "torch.as_tensor(host data, device=)": 1,
+    }
     env.step(torch.zeros(2, 12))
     interval, env.nan_check_interval = env.nan_check_interval, 10**9
     try:

@@ -8,7 +8,9 @@ the block runs, so that a CPU test can assert that a step makes none:
 - torch: ``Tensor.item / tolist / cpu / numpy``, ``bool() / int() / float()`` of a tensor (a Python
   branch on a device value), ``nonzero`` / ``argwhere`` / ``masked_select`` / ``unique`` / ``bincount``
   (outputs sized by device data), one-argument ``torch.where``, indexing or assigning through a bool
-  mask (``x[mask]``, ``x[mask] = v``), ``repeat_interleave`` with tensor repeats, ``torch.cuda.synchronize``;
+  mask (``x[mask]``, ``x[mask] = v``), ``repeat_interleave`` with tensor repeats, ``torch.cuda.synchronize``,
+  ``torch.tensor`` / ``torch.as_tensor`` of host data with a ``device`` (a blocking host-to-device copy,
+  which on cuda waits for the stream: on the CPU the device is the CPU, so every such call is counted);
 - warp: ``array.numpy / list``, ``wp.synchronize / synchronize_device / synchronize_stream``.
 
 Usage::
@@ -84,6 +86,14 @@ def _targets() -> list[tuple[Any, str, str, Callable[..., bool] | None]]:
     ]
     out += [
         (torch, "bincount", "torch.bincount", None),
+        # host data copied to a device: a blocking host-to-device copy waits for the stream on cuda
+        (torch, "tensor", "torch.tensor(device=)", lambda *a, **k: k.get("device") is not None),
+        (
+            torch,
+            "as_tensor",
+            "torch.as_tensor(host data, device=)",
+            lambda data, *a, **k: k.get("device") is not None and not isinstance(data, torch.Tensor),
+        ),
         (torch, "where", "torch.where(cond)", lambda *a, **k: len(a) + len(k) == 1),
         (torch.cuda, "synchronize", "torch.cuda.synchronize", None),
         (wp.array, "numpy", "wp.array.numpy", None),
