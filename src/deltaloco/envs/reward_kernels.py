@@ -22,6 +22,8 @@ import warp as wp
 from deltaloco.envs import rewards
 from deltaloco.warp_streams import warp_stream
 
+wp.set_module_options({"enable_backward": False})  # forward only: no gradient flows through a reward
+
 KERNEL_TERMS: dict[Callable, tuple[int, tuple[str, ...]]] = {
     rewards.lin_vel_tracking: (0, ("sigma",)),
     rewards.ang_vel_tracking: (1, ("sigma",)),
