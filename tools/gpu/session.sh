@@ -8,6 +8,7 @@
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
 #   bash tools/gpu/session.sh probe  <commit> <s>  # physics trace, encoder bench, env graphs at 4096, njmax, profile in <s>
 #   bash tools/gpu/session.sh benchtrain <commit> <s>  # env + encoder bench, then resume with the rest of <s>
+#   bash tools/gpu/session.sh measure <commit> <s>  # train-step iteration, rollout profile, env scaling
 #   bash tools/gpu/session.sh timing <commit> <s per arm> [hydra overrides...]  # Table III's timing runs:
 #     short runs of each TIMING_ARMS entry (default "ame:std delta:std ame:high delta:high"), one after
 #     another in this call, TIMING_ITERS iterations each (default 12), seed TIMING_SEED (0), TIMING_ENVS
@@ -115,6 +116,32 @@ elif [[ $mode == timing ]]; then
   exit 0
 elif [[ $mode == resume ]]; then
   python -m deltaloco.train resume=$run train.max_wall_s="$train_s" "${@:4}" 2>&1 | grep -v "^Module"
+elif [[ $mode == measure ]]; then
+  # the measurements the open speed issues ask for, in <s> seconds, most needed first: the training
+  # iteration (DELTA fused and compiled, AME folded and compiled), a training rollout step's profile,
+  # then the env scaling table (both maps, 1024-16384 envs, physics / step / physics-only)
+  nvidia-smi -L
+  budget=$train_s; (( budget <= 0 )) && budget=560
+  left() { echo $((budget - SECONDS)); }
+  delta_fused=encoder.sampler=fused
+  delta_best=encoder.sampler=fused,train.matmul_precision=high,train.compile=reduce-overhead,env.cuda_graph=step
+  ame_folded=encoder.attention=folded
+  ame_best=encoder.attention=folded,train.matmul_precision=high,train.compile=reduce-overhead,env.cuda_graph=step
+  (( $(left) > 120 )) && timeout $(( $(left) < 300 ? $(left) : 300 )) python -m deltaloco.bench train-step \
+    --device cuda --maps 26x16 --encoders delta ame --parts update iteration --update-encoders delta ame \
+    --update-maps 26x16 --iterations 2 --warmup-iterations 1 --update-repeats 1 --max-s 260 --out "$out/ts" \
+    --variants "fused:$delta_fused,env.cuda_graph=physics@delta" "best:$delta_best@delta" \
+    "folded:$ame_folded,env.cuda_graph=physics@ame" "afbest:$ame_best@ame" 2>&1 | grep -v "^Module" | tail -14
+  (( $(left) > 90 )) && timeout 90 python tools/gpu/profile_rollout.py --num-envs 4096 encoder=delta \
+    encoder.sampler=fused env.cuda_graph=step 2>&1 | grep -v "^Module" | tee "$out/bench/rollout_profile.txt" \
+    | tail -24
+  for map in 41x25 26x16; do
+    (( $(left) > 100 )) && timeout $(( $(left) - 10 )) python -m deltaloco.bench env --device cuda \
+      --num-envs 4096 8192 1024 16384 --map $map --cuda-graph physics step --physics-only --steps 30 \
+      --warmup 5 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -12
+  done
+  ls -la "$out"/*
+  exit 0
 elif [[ $mode == benchtrain ]]; then
   # the env at 4096 envs in its three execution modes (each in its own process), the encoder benchmark at
   # all four maps, then the run resumed with the fastest mode and what is left of <s> seconds (90 s kept
@@ -144,7 +171,7 @@ elif [[ $mode == benchtrain ]]; then
     echo "no time left to resume ($left s); fastest env.cuda_graph: $graph"
   fi
 else
-  echo "unknown mode '$mode'; valid: first bench train resume benchtrain timing profile probe" >&2
+  echo "unknown mode '$mode'; valid: first bench train resume benchtrain timing profile probe measure" >&2
   exit 2
 fi
 for f in metrics.csv status.json config.yaml; do cp "$run/$f" "$out/run/" 2>/dev/null; done
