@@ -175,3 +175,20 @@ def test_merge_renames_a_label_that_an_earlier_run_defined_otherwise():
         [run("a", new["meta"]["variants"]["tf32"]["overrides"], 0.2)], new["rows"], new["meta"]
     )
     assert {r["variant"] for r in rows} == {"tf32"} and list(meta["variants"]) == ["tf32"]
+
+
+def test_the_iteration_part_says_when_torch_compile_compiled_while_timed(tmp_path, one_thread):
+    small = "terrain.grid.stages=[1],terrain.resolution=0.05"  # (a variant's overrides split at commas)
+    bench_main(
+        ["train-step", *TINY, "--encoders", "mlp", "--update-encoders", "mlp", "--update-maps", "8x6",
+         "--parts", "iteration", "--iterations", "1", "--warmup-iterations", "0", "--compile-backend",
+         "aot_eager", "--variants", f"eager:{small}", f"jit:{small},train.compile=default",
+         "--out", str(tmp_path)]
+    )  # fmt: skip
+    rows = {r["variant"]: r for r in json.loads((tmp_path / "train_step.json").read_text())["rows"]}
+    assert "error" not in rows["eager"] and "error" not in rows["jit"], rows
+    assert rows["eager"]["collect_s"] > 0 and "note" not in rows["eager"]
+    # no warm-up iteration: the first compilation happens while timed, and the table says so
+    assert "graph(s) during the timed iterations" in rows["jit"]["note"]
+    table = (tmp_path / "train_step.md").read_text()
+    assert "jit, mlp 8x6: torch.compile made" in table

@@ -351,6 +351,22 @@ def profile_cell(st: Settings, alg: Any, cfg: DictConfig, row: dict, *, warm: bo
     return row
 
 
+def _graphs_per_iteration(runner: Any) -> list[int]:
+    """The number of graphs torch.compile has made so far, now and then at the end of every iteration of
+    ``runner`` (its logger's ``log`` wrapped; the list fills while ``runner.learn`` runs)."""
+    from torch._dynamo.utils import counters
+
+    graphs = [int(counters["stats"]["unique_graphs"])]
+    log = runner.logger.log
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        graphs.append(int(counters["stats"]["unique_graphs"]))
+        return log(*args, **kwargs)
+
+    runner.logger.log = counted
+    return graphs
+
+
 def measure_iterations(
     st: Settings,
     enc: str,
@@ -397,8 +413,15 @@ def measure_iterations(
                         compile_scope=cfg.train.get("compile_scope") or "encoder",
                     )  # fmt: skip
                     runner.open_records(status={}, metrics=metrics)
+                    graphs = _graphs_per_iteration(runner)
                     runner.learn(st.warmup_iterations + st.iterations)
                 rows = metrics.rows[st.warmup_iterations :]
+                # graphs torch.compile made after the warm-up: their compilation is in the timed iterations
+                new = graphs[-1] - graphs[st.warmup_iterations]
+                if new > 0:
+                    row["note"] = (
+                        f"torch.compile made {new} graph(s) during the timed iterations (timed with them)"
+                    )
                 collect = statistics.median(float(r["time_collect_s"]) for r in rows)
                 learn = statistics.median(float(r["time_learn_s"]) for r in rows)
                 row.update(

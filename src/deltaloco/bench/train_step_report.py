@@ -64,6 +64,11 @@ def _text(row: dict | None, ref: dict | None, part: str, notes: list[str]) -> st
         text += f" ({speed:.2f}x)"
     if row.get("same_as"):
         text += f" = {row['same_as']}"
+    if row.get("note"):  # a measured value with a caveat (e.g. compiled while timed)
+        note = f"{row['variant']}, {row['encoder']} {row['map']}: {row['note']}"
+        if note not in notes:
+            notes.append(note)
+        text += f" [{notes.index(note) + 1}]"
     return text
 
 
