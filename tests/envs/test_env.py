@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from env_helpers import small_env
 
 from deltaloco.config import compose
 from deltaloco.envs import NonFiniteObservationError, make_env
@@ -11,18 +12,7 @@ EPISODE_STEPS = 20
 
 @pytest.fixture(scope="module")
 def env():
-    cfg = compose(
-        [
-            "terrain.grid.stages=[1,10]",
-            "terrain.grid.tile_length=3.0",
-            "terrain.grid.tile_width=2.0",
-            "terrain.grid.border=0.5",
-            "terrain.resolution=0.05",
-            f"env.episode_length_s={EPISODE_STEPS * 0.01}",
-        ]
-    )
-    torch.manual_seed(0)
-    return make_env(cfg, "cpu", num_envs=2)
+    return small_env(2, f"env.episode_length_s={EPISODE_STEPS * 0.01}")
 
 
 def test_observation_sizes_and_groups(env):

@@ -4,9 +4,9 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+from env_helpers import small_env
 
-from deltaloco.config import compose
-from deltaloco.envs import make_env, terminations
+from deltaloco.envs import terminations
 
 N = 16
 
@@ -24,18 +24,7 @@ def test_left_field_is_the_base_outside_its_tiles_rectangle():
 
 @pytest.fixture(scope="module")
 def env():
-    cfg = compose(
-        [
-            "terrain.grid.stages=[1,10]",
-            "terrain.grid.tile_length=3.0",
-            "terrain.grid.tile_width=2.0",
-            "terrain.grid.border=0.5",
-            "terrain.resolution=0.05",
-            "env.episode_length_s=0.05",
-        ]
-    )
-    torch.manual_seed(0)
-    return make_env(cfg, "cpu", num_envs=N)
+    return small_env(N, "env.episode_length_s=0.05")
 
 
 def test_resets_draw_the_spawn_pose_and_every_tile_of_the_type_and_stage(env):

@@ -4,9 +4,9 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+from env_helpers import small_env
 
 from deltaloco.config import compose
-from deltaloco.envs import make_env
 from deltaloco.envs.reward_kernels import KERNEL_TERMS, FusedRewardTerms
 from deltaloco.envs.rewards import RewardManager
 from deltaloco.terrain.query import HeightQuery
@@ -108,17 +108,7 @@ def test_a_term_without_a_kernel_runs_on_the_torch_terms():
 
 
 def test_the_env_accumulates_with_the_kernel_and_matches_its_torch_terms():
-    cfg = compose(
-        [
-            "terrain.grid.stages=[1,10]",
-            "terrain.grid.tile_length=3.0",
-            "terrain.grid.tile_width=2.0",
-            "terrain.grid.border=0.5",
-            "terrain.resolution=0.05",
-        ]
-    )
-    torch.manual_seed(0)
-    env = make_env(cfg, "cpu", num_envs=3)
+    env = small_env(3)
     assert isinstance(env.rewards.fused, FusedRewardTerms)  # env.fused_kernels: true, the default
     for _ in range(3):
         env.step(torch.randn(3, 12))

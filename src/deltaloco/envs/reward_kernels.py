@@ -43,14 +43,25 @@ KERNEL_TERMS: dict[Callable, tuple[int, tuple[str, ...]]] = {
 MAX_PARAMS = 2
 
 
+@wp.struct
+class SteppableGrid:
+    """``HeightQuery``'s steppable table: ``cells (ny * nx,)`` row-major, origin ``(ox, oy)`` and spacing
+    ``res`` [m]."""
+
+    cells: wp.array[wp.bool]
+    nx: int
+    ny: int
+    ox: float
+    oy: float
+    res: float
+
+
 @wp.func
-def _steppable(
-    x: float, y: float, cells: wp.array[wp.bool], nx: int, ny: int, ox: float, oy: float, res: float
-) -> bool:
+def _steppable(x: float, y: float, grid: SteppableGrid) -> bool:
     """``HeightQuery.steppable_at``: the nearest grid point (ties to even, as ``torch.round``), clamped."""
-    u = wp.clamp((x - ox) / res, 0.0, float(nx - 1))
-    v = wp.clamp((y - oy) / res, 0.0, float(ny - 1))
-    return cells[int(wp.rint(v)) * nx + int(wp.rint(u))]
+    u = wp.clamp((x - grid.ox) / grid.res, 0.0, float(grid.nx - 1))
+    v = wp.clamp((y - grid.oy) / grid.res, 0.0, float(grid.ny - 1))
+    return grid.cells[int(wp.rint(v)) * grid.nx + int(wp.rint(u))]
 
 
 @wp.func
@@ -111,12 +122,7 @@ def _foot_edge(
     contact: wp.array2d[wp.bool],
     foot_pos: wp.array3d[float],
     ring: wp.array2d[float],
-    cells: wp.array[wp.bool],
-    nx: int,
-    ny: int,
-    ox: float,
-    oy: float,
-    res: float,
+    grid: SteppableGrid,
     e: int,
 ) -> float:
     total = wp.float32(0.0)
@@ -125,7 +131,7 @@ def _foot_edge(
         for p in range(ring.shape[0]):
             x = foot_pos[e, f, 0] + ring[p, 0]
             y = foot_pos[e, f, 1] + ring[p, 1]
-            if not _steppable(x, y, cells, nx, ny, ox, oy, res):
+            if not _steppable(x, y, grid):
                 off += 1.0
         if contact[e, f]:
             total += off / float(ring.shape[0])
@@ -136,17 +142,12 @@ def _foot_edge(
 def _foot_in_gap(
     contact: wp.array2d[wp.bool],
     foot_pos: wp.array3d[float],
-    cells: wp.array[wp.bool],
-    nx: int,
-    ny: int,
-    ox: float,
-    oy: float,
-    res: float,
+    grid: SteppableGrid,
     e: int,
 ) -> float:
     total = wp.float32(0.0)
     for f in range(contact.shape[1]):
-        gap = not _steppable(foot_pos[e, f, 0], foot_pos[e, f, 1], cells, nx, ny, ox, oy, res)
+        gap = not _steppable(foot_pos[e, f, 0], foot_pos[e, f, 1], grid)
         if contact[e, f] and gap:
             total += 1.0
     return total
@@ -172,12 +173,7 @@ def accumulate_kernel(
     foot_contact: wp.array2d[wp.bool],
     stance_time: wp.array2d[float],
     undesired: wp.array2d[wp.bool],
-    cells: wp.array[wp.bool],
-    nx: int,
-    ny: int,
-    ox: float,
-    oy: float,
-    res: float,
+    grid: SteppableGrid,
     sums: wp.array2d[float],
 ):
     """``sums[k, e] += weights[k] * term_k(env e)`` for every configured term ``k``."""
@@ -214,9 +210,9 @@ def accumulate_kernel(
         if t == 9:
             val = _count(undesired, e)
         if t == 10:
-            val = _foot_edge(foot_contact, foot_pos, ring, cells, nx, ny, ox, oy, res, e)
+            val = _foot_edge(foot_contact, foot_pos, ring, grid, e)
         if t == 11:
-            val = _foot_in_gap(foot_contact, foot_pos, cells, nx, ny, ox, oy, res, e)
+            val = _foot_in_gap(foot_contact, foot_pos, grid, e)
         sums[k, e] = sums[k, e] + weights[k] * val
 
 
@@ -275,18 +271,21 @@ class FusedRewardTerms:
             tensors += (env.commands, env.base_lin_vel_b, env.base_ang_vel_b, env.projected_gravity)
             tensors += (env.joint_vel, env.joint_torque, env.actions, env.prev_actions, env.prev_prev_actions)
             tensors += (env.foot_pos_w, env.foot_vel_w, env.foot_contact, env.stance_time)
-            tensors += (env.undesired_contact, q.steppable_cells)
-            scalars = [q.nx, q.ny, q.origin[0], q.origin[1], q.resolution]
-            device = wp.get_device(str(sums.device))
-            views = [wp.from_torch(t) for t in tensors]
-            self._views = (env, device, views, scalars, sums, wp.from_torch(sums))
-        _, device, views, scalars, held, out = self._views
+            tensors += (env.undesired_contact,)
+            device = wp.get_device(str(sums.device))  # (initialises warp)
+            grid = SteppableGrid()
+            grid.cells = wp.from_torch(q.steppable_cells)
+            grid.nx, grid.ny, grid.res = q.nx, q.ny, q.resolution
+            grid.ox, grid.oy = q.origin
+            views = [wp.from_torch(t) for t in tensors] + [grid]
+            self._views = (env, device, views, sums, wp.from_torch(sums))
+        _, device, views, held, out = self._views
         if held is not sums:
             raise ValueError("FusedRewardTerms.accumulate: sums must be the buffer of the first call")
         wp.launch(
             accumulate_kernel,
             dim=sums.shape[1],
-            inputs=[*views, *scalars],
+            inputs=views,
             outputs=[out],
             device=device,
             stream=warp_stream(sums.device),
