@@ -39,15 +39,20 @@ def _speedup(row: dict, ref: dict | None, part: str) -> float | None:
     return a / b if part == "encoder" else b / a
 
 
+def _footnote(row: dict, text: str, notes: list[str]) -> str:
+    """`` [k]``: the number of the footnote ``variant, encoder map: text`` in ``notes`` (added if new)."""
+    note = f"{row['variant']}, {row['encoder']} {row['map']}: {text}"
+    if note not in notes:
+        notes.append(note)
+    return f" [{notes.index(note) + 1}]"
+
+
 def _text(row: dict | None, ref: dict | None, part: str, notes: list[str]) -> str:
     if row is None:
         return ""
     for key, mark in (("error", "error"), ("skipped", "n/a")):
         if row.get(key):
-            note = f"{row['variant']}, {row['encoder']} {row['map']}: {row[key]}"
-            if note not in notes:
-                notes.append(note)
-            return f"{mark} [{notes.index(note) + 1}]"
+            return mark + _footnote(row, row[key], notes)
     value = _value(row, part)
     if value is None:
         return ""
@@ -65,10 +70,7 @@ def _text(row: dict | None, ref: dict | None, part: str, notes: list[str]) -> st
     if row.get("same_as"):
         text += f" = {row['same_as']}"
     if row.get("note"):  # a measured value with a caveat (e.g. compiled while timed)
-        note = f"{row['variant']}, {row['encoder']} {row['map']}: {row['note']}"
-        if note not in notes:
-            notes.append(note)
-        text += f" [{notes.index(note) + 1}]"
+        text += _footnote(row, row["note"], notes)
     return text
 
 

@@ -35,7 +35,7 @@ KERNEL_TERMS: dict[Callable, tuple[int, tuple[str, ...]]] = {
     rewards.foot_slip: (7, ()),
     rewards.prolonged_stance: (8, ("threshold", "min_command")),
     rewards.undesired_contacts: (9, ()),
-    rewards.foot_edge: (10, ("radius", "num_points")),
+    rewards.foot_edge: (10, ()),  # its radius and point count make the ring (FusedRewardTerms.ring)
     rewards.foot_in_gap: (11, ()),
 }
 """Reference term -> (kernel term id, its parameters in the order the kernel reads them)."""
@@ -252,12 +252,9 @@ class FusedRewardTerms:
                 if ring is not None:
                     return None
                 ring = rewards._ring(float(values["radius"]), int(values["num_points"]), device)
-                row = [0.0] * MAX_PARAMS
-            else:
-                row = [float(values[n]) for n in names] + [0.0] * (MAX_PARAMS - len(names))
             ids.append(tid)
             weights.append(float(weight))
-            rows.append(row)
+            rows.append([float(values[n]) for n in names] + [0.0] * (MAX_PARAMS - len(names)))
         params = torch.tensor(rows, dtype=torch.float32, device=device).reshape(len(rows), MAX_PARAMS)
         if ring is None:
             ring = torch.zeros(1, 2, device=device)

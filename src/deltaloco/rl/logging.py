@@ -153,7 +153,7 @@ class ResourceProbe:
         self.cuda = self.device.type == "cuda" and torch.cuda.is_available()
         self._ticks = _cpu_ticks()
         self._retries = self._alloc_retries()
-        self.gpu = GpuTelemetry.open(self.device) if self.cuda else None
+        self.gpu = GpuTelemetry.open(self.device)  # None without cuda or NVML
 
     def _alloc_retries(self) -> int:
         if not self.cuda:
