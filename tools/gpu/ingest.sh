@@ -3,6 +3,7 @@
 # publish it (summary, metrics, learning curve, and the latest checkpoint). The GPU machine's files are
 # read-only copies.
 #   bash tools/gpu/ingest.sh <files_at> <run dir> <results dir> "<command the GPU ran>"
+#   bash tools/gpu/ingest.sh <files_at>/<run>.tar ...   (session.sh pair: the same folder, packed)
 # GPU time comes in short sessions and runs/ does not outlive this machine, so the latest checkpoint (~6 MB
 # for DELTA) is published too, as <results dir>/checkpoints/model_<it>.pt (only the latest is kept in the
 # tree; git keeps the earlier ones): a later session rebuilds the run directory from it with
@@ -10,6 +11,9 @@
 # File names and layout: deltaloco.rundir.RunDir, through tools/gpu/runs.py.
 set -euo pipefail
 src=$1 run=$2 dest=$3 cmd=$4
+if [[ -f $src && $src == *.tar ]]; then
+  unpacked=$(mktemp -d) && tar -xf "$src" -C "$unpacked" && src=$unpacked
+fi
 [[ -d $src/run ]] || { echo "no run/ under $src" >&2; exit 2; }
 python tools/gpu/runs.py ingest "$src/run" "$run"
 q="'"

@@ -5,9 +5,10 @@ builds the training env and runner of the composed config (Hydra overrides, e.g.
 encoder.attention=folded env.cuda_graph=step``), trains one iteration (kernel compilation, graph
 capture), then runs ``--steps`` rollout steps as rsl-rl's ``learn`` does (the policy's ``act``, the env
 step, PPO's ``process_env_step``, the logger's per-step bookkeeping) under torch.profiler, and prints per
-part: host time, the device time of the kernels it launched, and the share of the steps' wall time the
-device was busy (well under 100 %: the host, not the GPU, sets the pace), then the top kernels. It is the
-collect phase of an iteration, without the final value bootstrap (``compute_returns``).
+part: host time and the part's span on the device's timeline (from its first kernel's start to its last
+kernel's end), then the device time of all kernels as a share of the wall time (near 100 %: the device
+sets the pace; well under: the host does) and the top kernels. It is the collect phase of an iteration,
+without the final value bootstrap (``compute_returns``).
 """
 
 from __future__ import annotations
@@ -80,30 +81,26 @@ def main() -> None:
             torch.cuda.synchronize()
         wall = time.perf_counter() - t0
     per_step = wall / args.steps * 1e3
-    events = prof.key_averages()
-    by_name = {e.key: e for e in events}
-    device_attr = "device_time_total" if hasattr(events[0], "device_time_total") else "cuda_time_total"
+    cuda_type = torch.autograd.DeviceType.CUDA
+    host = collections.Counter()  # host time inside each part's record_function [us]
+    span = collections.Counter()  # the part's range on the device's timeline (a GPU user annotation) [us]
+    kernels = collections.Counter()  # device time of each kernel [us]; the annotations are not kernels
+    for evt in prof.events():
+        dur = evt.time_range.elapsed_us()
+        if evt.name in PARTS:
+            (span if evt.device_type == cuda_type else host)[evt.name] += dur
+        elif evt.device_type == cuda_type:
+            kernels[evt.name[:90]] += dur
     print(
         f"\n{args.steps} rollout steps of {env.num_envs} envs on {args.device}: {per_step:.2f} ms/step (wall)"
     )
-    print(f"{'part':<18}{'host ms/step':>14}{'device ms/step':>16}")
+    print(f"{'part':<18}{'host ms/step':>14}{'device span ms/step':>21}")
     for part in PARTS:
-        e = by_name.get(part)
-        if e is None:
-            continue
-        host = e.cpu_time_total / 1e3 / args.steps
-        dev = getattr(e, device_attr, 0.0) / 1e3 / args.steps
-        print(f"{part:<18}{host:>14.2f}{dev:>16.2f}")
+        print(f"{part:<18}{host[part] / 1e3 / args.steps:>14.2f}{span[part] / 1e3 / args.steps:>21.2f}")
     if cuda:
-        kernels = collections.Counter()
-        busy = 0.0
-        for evt in prof.events():
-            if evt.device_type == torch.autograd.DeviceType.CUDA:
-                dur = evt.time_range.elapsed_us()
-                kernels[evt.name[:90]] += dur
-                busy += dur
+        busy = sum(kernels.values())
         share = busy / 1e3 / (wall * 1e3)
-        print(f"device busy: {busy / 1e3 / args.steps:.2f} ms/step = {share:.0%} of the wall time")
+        print(f"kernels: {busy / 1e3 / args.steps:.2f} ms/step of device time = {share:.0%} of the wall time")
         print("top kernels (ms/step):")
         for name, us in kernels.most_common(12):
             print(f"  {us / 1e3 / args.steps:8.3f}  {name}")
