@@ -125,3 +125,44 @@ def test_solver_accuracy_reports_the_error_of_a_capped_solver(tmp_path):
     assert rows[("walk", "2/10")]["capped"] > 0.5 and rows[("walk", "2/10")]["step_joint_vel"] > 0.01
     assert rows[("walk", "floor")]["step_joint_vel"] == 0.0  # the floor is a trajectory measure only
     assert "| explore | 2/10 |" in (tmp_path / "solver_accuracy.md").read_text()
+
+
+def test_env_bench_times_the_env_on_a_policys_actions(tmp_path, monkeypatch):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "export"))
+    from export_helpers import make_run
+
+    import deltaloco.rundir as rundir
+
+    run, _ = make_run(tmp_path, ["encoder=mlp"], iteration=7)
+    calls = []
+    real = rundir.load_policy
+
+    def counting(target, **kwargs):  # noqa: ANN001, ANN202 - the bench's actor, counting its calls
+        policy = real(target, **kwargs)
+        forward = policy.actor.forward
+
+        def counted(*args, **kw):  # noqa: ANN002, ANN003, ANN202
+            calls.append(kw.get("stochastic_output"))
+            return forward(*args, **kw)
+
+        policy.actor.forward = counted
+        return policy
+
+    monkeypatch.setattr(rundir, "load_policy", counting)
+    out = tmp_path / "bench"
+    argv = ["env", "--device", "cpu", "--num-envs", "2", "--steps", "2", "--warmup", "1", "--settle", "3"]
+    bench_main([*argv, "--isolate", "no", "--policy", str(run), "--out", str(out), *TINY])
+    (row,) = json.loads((out / "env.json").read_text())
+    assert row["actions"] == "policy run@7" and row["map"] == "26x16" and row["env_steps_per_s"] > 0
+    assert calls == [True] * (1 + 3 + 2)  # warm-up, settle and timed steps, all sampled
+    # random actions of the same setting are another row, not a replacement
+    bench_main([*argv, "--isolate", "no", "--out", str(out), *TINY])
+    assert [r["actions"] for r in json.loads((out / "env.json").read_text())] == ["policy run@7", "random"]
+    assert "| 26x16 | 2 | physics | policy run@7 |" in (out / "env.md").read_text()
+    with pytest.raises(SystemExit, match="the policy's input is the 26x16 map"):
+        bench_main([*argv, "--map", "41x25", "--policy", str(run), "--out", str(out)])
+    with pytest.raises(SystemExit, match="--policy: .*no such run directory"):
+        bench_main([*argv, "--policy", str(tmp_path / "missing"), "--out", str(out)])

@@ -8,7 +8,7 @@
 #   bash tools/gpu/session.sh profile <commit> 0                # where DELTA's training step spends time
 #   bash tools/gpu/session.sh probe  <commit> <s>  # physics trace, encoder bench, env graphs at 4096, njmax, profile in <s>
 #   bash tools/gpu/session.sh benchtrain <commit> <s>  # env + encoder bench, then resume with the rest of <s>
-#   bash tools/gpu/session.sh measure <commit> <s>  # train-step iteration, rollout profile, env scaling
+#   bash tools/gpu/session.sh measure <commit> <s>  # train-step iteration, rollout profile, env on a policy, env scaling
 #   bash tools/gpu/session.sh pair <commit> <s> "<run> <mode> [args...]" "<run> <mode> [args...]"
 #     two runs at once on one GPU (each step is bound by its own host thread's launches, so two processes
 #     share the device better than one uses it), each one `RUN_NAME=<run> session.sh <mode> <commit> <s>
@@ -126,7 +126,9 @@ elif [[ $mode == resume ]]; then
 elif [[ $mode == measure ]]; then
   # the measurements the open speed issues ask for, in <s> seconds, most needed first: the training
   # iteration (DELTA fused and compiled, AME folded and compiled), a training rollout step's profile,
-  # then the env scaling table (both maps, 1024-16384 envs, physics / step / physics-only)
+  # the env on a trained policy's actions (MEASURE_POLICY, a run under runs/gpu; skipped if not carried),
+  # then the env scaling table (MEASURE_MAPS, default both maps; 1024-16384 envs, physics / step /
+  # physics-only)
   nvidia-smi -L
   budget=$train_s; (( budget <= 0 )) && budget=560
   left() { echo $((budget - SECONDS)); }
@@ -134,15 +136,23 @@ elif [[ $mode == measure ]]; then
   delta_best=encoder.sampler=fused,train.matmul_precision=high,train.compile=reduce-overhead,env.cuda_graph=step
   ame_folded=encoder.attention=folded
   ame_best=encoder.attention=folded,train.matmul_precision=high,train.compile=reduce-overhead,env.cuda_graph=step
-  (( $(left) > 120 )) && timeout $(( $(left) < 300 ? $(left) : 300 )) python -m deltaloco.bench train-step \
+  # MEASURE_TRAIN_STEP=0 / MEASURE_PROFILE=0: skip the iteration part / the rollout profile
+  [[ ${MEASURE_TRAIN_STEP:-1} == 1 ]] && (( $(left) > 120 )) && timeout $(( $(left) < 300 ? $(left) : 300 )) \
+    python -m deltaloco.bench train-step \
     --device cuda --maps 26x16 --encoders delta ame --parts update iteration --update-encoders delta ame \
     --update-maps 26x16 --iterations 2 --warmup-iterations 1 --update-repeats 1 --max-s 260 --out "$out/ts" \
     --variants "fused:$delta_fused,env.cuda_graph=physics@delta" "best:$delta_best@delta" \
     "folded:$ame_folded,env.cuda_graph=physics@ame" "afbest:$ame_best@ame" 2>&1 | grep -v "^Module" | tail -14
-  (( $(left) > 90 )) && timeout 90 python tools/gpu/profile_rollout.py --num-envs 4096 encoder=delta \
+  [[ ${MEASURE_PROFILE:-1} == 1 ]] && (( $(left) > 90 )) && timeout 90 python tools/gpu/profile_rollout.py \
+    --num-envs 4096 encoder=delta \
     encoder.sampler=fused env.cuda_graph=step 2>&1 | grep -v "^Module" | tee "$out/bench/rollout_profile.txt" \
     | tail -24
-  for map in 41x25 26x16; do
+  # the env on a trained policy's actions (training's contact load; runs/gpu/$MEASURE_POLICY carried)
+  policy=runs/gpu/${MEASURE_POLICY:-delta-26x16-standard-4096env-s0}
+  [[ -d $policy/checkpoints ]] && (( $(left) > 100 )) && timeout $(( $(left) < 200 ? $(left) : 200 )) \
+    python -m deltaloco.bench env --device cuda --num-envs 4096 8192 --cuda-graph step --policy "$policy" \
+    --settle 200 --steps 30 --warmup 5 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -4
+  for map in ${MEASURE_MAPS:-41x25 26x16}; do
     (( $(left) > 100 )) && timeout $(( $(left) - 10 )) python -m deltaloco.bench env --device cuda \
       --num-envs 4096 8192 1024 16384 --map $map --cuda-graph physics step --physics-only --steps 30 \
       --warmup 5 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -12

@@ -6,6 +6,12 @@ both observation groups with their noise). Swept over ``--map`` x ``--num-envs``
 number of 4-substep physics steps replayed as the simulator's graph, nothing else. ``off`` rows also time
 the physics alone, eager (``physics_steps_per_s``).
 
+The actions are random (uniform in [-1, 1]) unless ``--policy RUN_OR_CHECKPOINT`` names a trained actor: then
+each step's actions are that actor's samples (its own exploration noise, as in training) on the env's
+observations, after ``--settle`` untimed policy steps (the robots walk, stumble and fall as in a training
+rollout, which makes more terrain contacts than robots just spawned), and only ``env.step`` is timed (CUDA
+events around it on cuda; the actor's own time is left out). The map is the policy's.
+
 On cuda (``--isolate auto``) every (map, num_envs) runs in a fresh process that times its modes one after
 the other on one env (``physics-only`` after ``physics``, ``step`` last: a capture that breaks the process's
 CUDA state cannot spoil the others, whose rows are written as soon as they are measured); ``--isolate
@@ -54,9 +60,20 @@ def _fmt(rate: float | None) -> str:
     return "—" if rate is None else f"{rate:,.0f}"
 
 
+RANDOM = "random"
+"""The ``actions`` of a row without ``--policy`` (and of rows written before the option existed)."""
+
+
 def row_key(r: dict) -> tuple:
     """Rows with the same key measure the same thing: a newer one replaces an older one."""
-    return (r.get("card"), r["map"], int(r["num_envs"]), r["cuda_graph"], tuple(r.get("overrides", [])))
+    return (
+        r.get("card"),
+        r["map"],
+        int(r["num_envs"]),
+        r["cuda_graph"],
+        tuple(r.get("overrides", [])),
+        r.get("actions", RANDOM),
+    )
 
 
 def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
@@ -67,8 +84,31 @@ def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
     return merged + [r for r in new if row_key(r) in fresh]
 
 
-def _time_env(env, mode: str, args: argparse.Namespace, device: str) -> dict:  # noqa: ANN001
-    """Time one setting on ``env`` (random actions in [-1, 1], resets included); see :data:`ORDER`."""
+def _policy_steps(env, actor, steps: int, device: str) -> float:  # noqa: ANN001
+    """``steps`` env steps on ``actor``'s sampled actions; returns the seconds ``env.step`` took (CUDA
+    events around each step on cuda, read once at the end: no host sync inside the loop)."""
+    cuda = device.startswith("cuda")
+    marks, total = [], 0.0
+    obs = env.get_observations()
+    for _ in range(steps):
+        actions = actor(obs, stochastic_output=True)
+        if cuda:
+            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            start.record()
+            obs = env.step(actions)[0]
+            end.record()
+            marks.append((start, end))
+        else:
+            t0 = time.perf_counter()
+            obs = env.step(actions)[0]
+            total += time.perf_counter() - t0
+    _sync(device)
+    return total + sum(a.elapsed_time(b) for a, b in marks) / 1e3
+
+
+def _time_env(env, mode: str, args: argparse.Namespace, device: str, actor=None) -> dict:  # noqa: ANN001
+    """Time one setting on ``env`` (random actions in [-1, 1], or ``actor``'s; resets included); see
+    :data:`ORDER`."""
     n, sim = env.num_envs, env.sim
     out: dict = {}
     with torch.inference_mode():
@@ -90,15 +130,19 @@ def _time_env(env, mode: str, args: argparse.Namespace, device: str) -> dict:  #
         env.cuda_graph_mode = mode
         if mode == "off":
             sim.graph = None
-        for _ in range(args.warmup):
-            env.step(2.0 * torch.rand(n, 12, device=device) - 1.0)
-        actions = 2.0 * torch.rand(args.steps, n, 12, device=device) - 1.0
-        _sync(device)
-        t0 = time.perf_counter()
-        for k in range(args.steps):
-            env.step(actions[k])
-        _sync(device)
-        dt = time.perf_counter() - t0
+        if actor is not None:
+            _policy_steps(env, actor, args.warmup + args.settle, device)
+            dt = _policy_steps(env, actor, args.steps, device)
+        else:
+            for _ in range(args.warmup):
+                env.step(2.0 * torch.rand(n, 12, device=device) - 1.0)
+            actions = 2.0 * torch.rand(args.steps, n, 12, device=device) - 1.0
+            _sync(device)
+            t0 = time.perf_counter()
+            for k in range(args.steps):
+                env.step(actions[k])
+            _sync(device)
+            dt = time.perf_counter() - t0
         out.update(env_steps_per_s=args.steps * n / dt, ms_per_step=dt / args.steps * 1e3)
         if env.cuda_graph_mode != mode:  # a failed step capture fell back (logged)
             out["fallback"] = f"ran as {env.cuda_graph_mode}: {env.graph_fallback}"[:300]
@@ -123,12 +167,14 @@ def _measure_here(args: argparse.Namespace, device: str, h: int, w: int, n: int,
     """Build one env and time every setting of :func:`_settings` on it, calling ``emit(mode, fields)``."""
     from deltaloco.config import compose
     from deltaloco.envs import make_env
+    from deltaloco.rundir import load_policy
 
     modes = _settings(args)
     try:
         t0 = time.perf_counter()
         first = "physics" if modes == [PHYSICS_ONLY] else modes[0]
         cfg = compose([f"map.rows={h}", f"map.cols={w}", f"env.cuda_graph={first}", *args.overrides])
+        actor = None if args.policy is None else load_policy(args.policy, device=device).actor
         env = make_env(cfg, device, num_envs=n)
         build_s = time.perf_counter() - t0
     except Exception as err:  # noqa: BLE001 - one failing setting (e.g. out of memory) must not lose the others
@@ -137,7 +183,7 @@ def _measure_here(args: argparse.Namespace, device: str, h: int, w: int, n: int,
         return
     for mode in modes:
         try:
-            emit(mode, {**_time_env(env, mode, args, device), "build_s": build_s})
+            emit(mode, {**_time_env(env, mode, args, device, actor), "build_s": build_s})
         except Exception as err:  # noqa: BLE001
             emit(mode, {"env_steps_per_s": None, "error": f"{type(err).__name__}: {err}"[:300]})
 
@@ -150,7 +196,9 @@ def _measure_in_subprocess(args, device: str, h: int, w: int, n: int, modes: lis
             sys.executable, "-m", "deltaloco.bench", "env", "--device", device, "--num-envs", str(n),
             "--map", f"{h}x{w}", "--steps", str(args.steps), "--warmup", str(args.warmup), "--isolate", "no",
             "--out", tmp, *(["--cuda-graph", *graphs] if graphs else ["--cuda-graph"]),
-            *(["--physics-only"] if PHYSICS_ONLY in modes else []), *args.overrides,
+            *(["--physics-only"] if PHYSICS_ONLY in modes else []),
+            *(["--policy", str(args.policy), "--settle", str(args.settle)] if args.policy else []),
+            *args.overrides,
         ]  # fmt: skip
         proc = subprocess.run(cmd, capture_output=True, text=True)
         try:
@@ -168,6 +216,7 @@ def _measure_in_subprocess(args, device: str, h: int, w: int, n: int, modes: lis
                     "card",
                     "commit",
                     "overrides",
+                    "actions",
                     "date",
                     "command",
                 )
@@ -199,8 +248,9 @@ def render_md(rows: list[dict]) -> str:
         "# Environment throughput",
         "",
         "Generated by `python -m deltaloco.bench env` from env.json (rows merged over runs; each row keeps its "
-        "card, commit, date and command). Random actions in [-1, 1], resets included; an env step is one "
-        "policy step of 4 physics substeps. `physics-only`: the 4-substep physics alone, replayed as the "
+        "card, commit, date and command). Actions: `random` (uniform in [-1, 1], from the env's reset) or "
+        "`policy <run>@<iteration>` (that actor's samples after `--settle` untimed steps, only the env step "
+        "timed); resets included; an env step is one policy step of 4 physics substeps. `physics-only`: the 4-substep physics alone, replayed as the "
         "simulator's graph (the ceiling of a whole-step graph); `physics eager`: the same physics stepped "
         "eagerly, timed in the `off` setting.",
     ]
@@ -212,6 +262,7 @@ def render_md(rows: list[dict]) -> str:
                 r["map"],
                 int(r["num_envs"]),
                 order.get(r["cuda_graph"], 9),
+                r.get("actions", RANDOM),
                 r.get("overrides", []),
             ),
         )
@@ -219,8 +270,9 @@ def render_md(rows: list[dict]) -> str:
             "",
             f"## {card}",
             "",
-            "| map | num_envs | mode | overrides | env-steps/s | ms/step | physics eager (env-steps/s) | commit | date | note |",
-            "|---|---:|---|---|---:|---:|---:|---|---|---|",
+            "| map | num_envs | mode | actions | overrides | env-steps/s | ms/step | physics eager (env-steps/s) "
+            "| commit | date | note |",
+            "|---|---:|---|---|---|---:|---:|---:|---|---|---|",
         ]
         for r in mine:
             note = (
@@ -230,7 +282,8 @@ def render_md(rows: list[dict]) -> str:
             )
             ms = r.get("ms_per_step")
             lines.append(
-                f"| {r['map']} | {r['num_envs']} | {r['cuda_graph']} | {' '.join(r.get('overrides', [])) or '—'} | "
+                f"| {r['map']} | {r['num_envs']} | {r['cuda_graph']} | {r.get('actions', RANDOM)} | "
+                f"{' '.join(r.get('overrides', [])) or '—'} | "
                 f"{_fmt(r.get('env_steps_per_s'))} | {'—' if ms is None else f'{ms:.2f}'} | "
                 f"{_fmt(r.get('physics_steps_per_s'))} | {r.get('commit', '?')} | {r.get('date', '—')} | "
                 f"{str(note).replace('|', '/')} |"
@@ -247,6 +300,8 @@ def _split_overrides(args: argparse.Namespace) -> None:
     moved = []
     for name in ("num_envs", "map", "cuda_graph"):
         values = getattr(args, name)
+        if values is None:  # --map not given
+            continue
         moved += [v for v in values if "=" in v]
         setattr(args, name, [v for v in values if "=" not in v])
     args.overrides = moved + list(args.overrides)
@@ -259,11 +314,26 @@ def _split_overrides(args: argparse.Namespace) -> None:
         raise SystemExit(f"--num-envs takes integers, got {' '.join(args.num_envs)}") from None
 
 
+def _policy_source(target: str) -> tuple[str, str]:
+    """``("policy <run>@<iteration>", "<rows>x<cols>")`` of a run directory or checkpoint, checked before any
+    simulator is built (a target that does not load exits with its reason)."""
+    from deltaloco.rundir import CheckpointError, load_policy
+
+    try:
+        policy = load_policy(target)
+    except (FileNotFoundError, ValueError, CheckpointError) as err:
+        raise SystemExit(f"--policy: {err}") from None
+    spec = MapSpec.from_config(policy.cfg.map)
+    return f"policy {policy.run_dir.name}@{policy.iteration}", f"{spec.rows}x{spec.cols}"
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m deltaloco.bench env", description=__doc__)
     ap.add_argument("--device", default="auto", help="cuda, cpu or auto")
     ap.add_argument("--num-envs", nargs="+", default=["1024", "4096", "8192"])
-    ap.add_argument("--map", nargs="+", default=["26x16"], help="HxW map sizes, e.g. 26x16 41x25")
+    ap.add_argument(
+        "--map", nargs="+", default=None, help="HxW map sizes, e.g. 26x16 41x25 (default 26x16; the policy's)"
+    )
     ap.add_argument("--steps", type=int, default=100, help="timed policy steps per setting")
     ap.add_argument("--warmup", type=int, default=10, help="untimed steps first (compiles, graph capture)")
     ap.add_argument(
@@ -273,6 +343,13 @@ def main(argv: Sequence[str] | None = None) -> None:
         help=f"env.cuda_graph modes to time: {', '.join(MODES)}",
     )
     ap.add_argument("--physics-only", action="store_true", help="also time the physics alone, replayed")
+    ap.add_argument(
+        "--policy",
+        default=None,
+        metavar="RUN_OR_CHECKPOINT",
+        help="actions from this run's latest checkpoint (or this model_<it>.pt) instead of random ones",
+    )
+    ap.add_argument("--settle", type=int, default=200, help="with --policy: untimed policy steps first")
     ap.add_argument(
         "--isolate",
         choices=["auto", "yes", "setting", "no"],
@@ -306,8 +383,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     from deltaloco.config import resolve_device
 
     device = resolve_device(args.device)
+    actions = RANDOM
+    if args.policy is not None:
+        actions, policy_map = _policy_source(args.policy)
+        if args.map is not None and [m.lower() for m in args.map] != [policy_map]:
+            raise SystemExit(f"--map {' '.join(args.map)}: the policy's input is the {policy_map} map")
+        args.map = [policy_map]
+    if args.settle < 0:
+        raise SystemExit(f"--settle must be >= 0, got {args.settle}")
     maps = []
-    for m in args.map:
+    for m in args.map or ["26x16"]:
         try:
             spec = MapSpec.parse(m.lower())
         except ValueError as err:
@@ -332,6 +417,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                     "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                     "command": command,
                     "overrides": list(args.overrides),
+                    "actions": actions,
                     **fields,
                 }
                 rows.append(row)

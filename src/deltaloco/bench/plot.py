@@ -68,17 +68,19 @@ def plot_encoders(rows: list[dict], out: Path) -> Path:
 
 
 def plot_env(rows: list[dict], out: Path, device_names: str | None = None) -> Path:
-    """env-steps/s vs num_envs, one line per (card, map, mode, overrides); ``physics-only`` rows and the eager
-    physics of ``off`` rows dashed; the issue-42 targets (300k at 4096, 500k at 8192 envs) as crosses."""
+    """env-steps/s vs num_envs, one line per (card, map, mode, overrides, actions); ``physics-only`` rows and
+    the eager physics of ``off`` rows dashed; the issue-42 targets (300k at 4096, 500k at 8192 envs) as
+    crosses."""
     fig, ax = pyplot().subplots(figsize=(7.5, 5))
     cards = sorted({str(r.get("card", r.get("device"))) for r in rows})
 
     def key_of(r: dict) -> tuple[str, str, str, str]:
+        actions = r.get("actions", "random")
         return (
             str(r.get("card", r.get("device"))),
             r["map"],
             r["cuda_graph"],
-            " ".join(r.get("overrides", [])),
+            " ".join([*r.get("overrides", []), *([] if actions == "random" else [f"[{actions}]"])]),
         )
 
     for key in sorted({key_of(r) for r in rows}):
