@@ -156,12 +156,25 @@ def test_env_bench_times_the_env_on_a_policys_actions(tmp_path, monkeypatch):
     argv = ["env", "--device", "cpu", "--num-envs", "2", "--steps", "2", "--warmup", "1", "--settle", "3"]
     bench_main([*argv, "--isolate", "no", "--policy", str(run), "--out", str(out), *TINY])
     (row,) = json.loads((out / "env.json").read_text())
-    assert row["actions"] == "policy run@7" and row["map"] == "26x16" and row["env_steps_per_s"] > 0
+    assert (
+        row["actions"] == "policy run@7 after 3 steps"
+        and row["map"] == "26x16"
+        and row["env_steps_per_s"] > 0
+    )
     assert calls == [True] * (1 + 3 + 2)  # warm-up, settle and timed steps, all sampled
-    # random actions of the same setting are another row, not a replacement
+    # random actions of the same setting are other rows, not replacements
     bench_main([*argv, "--isolate", "no", "--out", str(out), *TINY])
-    assert [r["actions"] for r in json.loads((out / "env.json").read_text())] == ["policy run@7", "random"]
-    assert "| 26x16 | 2 | physics | policy run@7 |" in (out / "env.md").read_text()
+    bench_main(
+        [*argv[:-2], "--settle", "0", "--action-std", "3", "--isolate", "no", "--out", str(out), *TINY]
+    )
+    assert [r["actions"] for r in json.loads((out / "env.json").read_text())] == [
+        "policy run@7 after 3 steps",
+        "random after 3 steps",
+        "normal std 3",
+    ]
+    assert "| 26x16 | 2 | physics | policy run@7 after 3 steps |" in (out / "env.md").read_text()
+    with pytest.raises(SystemExit, match="exclude each other"):
+        bench_main([*argv, "--action-std", "3", "--policy", str(run), "--out", str(out)])
     with pytest.raises(SystemExit, match="the policy's input is the 26x16 map"):
         bench_main([*argv, "--map", "41x25", "--policy", str(run), "--out", str(out)])
     with pytest.raises(SystemExit, match="--policy: .*no such run directory"):

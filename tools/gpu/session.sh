@@ -152,6 +152,10 @@ elif [[ $mode == measure ]]; then
   [[ -d $policy/checkpoints ]] && (( $(left) > 100 )) && timeout $(( $(left) < 200 ? $(left) : 200 )) \
     python -m deltaloco.bench env --device cuda --num-envs 4096 8192 --cuda-graph step --policy "$policy" \
     --settle 200 --steps 30 --warmup 5 --out "$out/bench" 2>&1 | grep -v "^Module" | tail -4
+  # and on random actions of the training's initial exploration (N(0, 3^2)), settled the same way
+  (( $(left) > 100 )) && timeout $(( $(left) < 150 ? $(left) : 150 )) python -m deltaloco.bench env \
+    --device cuda --num-envs 4096 8192 --cuda-graph step --action-std 3 --settle 200 --steps 30 --warmup 5 \
+    --out "$out/bench" 2>&1 | grep -v "^Module" | tail -4
   for map in ${MEASURE_MAPS:-41x25 26x16}; do
     (( $(left) > 100 )) && timeout $(( $(left) - 10 )) python -m deltaloco.bench env --device cuda \
       --num-envs 4096 8192 1024 16384 --map $map --cuda-graph physics step --physics-only --steps 30 \
