@@ -24,6 +24,7 @@ solver:
   nconmax: null
   njmax: 128
   warn_linesearch: false   # true: mujoco_warp prints when a world's line search hits ls_iterations
+  warn_iterations: false   # true: mujoco_warp prints when a world's solve hits iterations
   # [m] the terrain is simulated as heightfield blocks of this side (null: one heightfield, as runs made
   # before this option): far from one big heightfield's centre mujoco_warp's contacts blow up
   # (docs/environment.md "Terrain blocks")

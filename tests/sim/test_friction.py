@@ -34,13 +34,14 @@ def test_foot_and_joint_friction_are_per_env(flat_sim: QuadrupedSim, robot):
     sim.set_joint_friction(everyone, torch.full((n, 12), robot.joint_friction))
 
 
-def test_heightfield_and_linesearch_prints_are_off_but_capacity_warnings_stay(flat_sim: QuadrupedSim, robot):
+def test_heightfield_and_solver_cap_prints_are_off_but_capacity_warnings_stay(flat_sim: QuadrupedSim, robot):
     import mujoco_warp as mjw
     import numpy as np
 
     flags = int(flat_sim.solver.mjw_model.opt.warn_overflow)
     assert flags & int(mjw.OverflowType.HFIELD) == 0
     assert flags & int(mjw.OverflowType.LS_ITERATIONS) == 0  # off by default (floods GPU logs early on)
+    assert flags & int(mjw.OverflowType.ITERATIONS) == 0  # the same; Sim/solver_iteration_cap counts it
     assert flags & int(mjw.OverflowType.NEFC)  # running out of constraint rows is still reported
     loud = QuadrupedSim(
         robot=robot,
@@ -49,5 +50,7 @@ def test_heightfield_and_linesearch_prints_are_off_but_capacity_warnings_stay(fl
         origin=(-0.5, -0.5),
         num_envs=1,
         warn_linesearch=True,
+        warn_iterations=True,
     )
     assert int(loud.solver.mjw_model.opt.warn_overflow) & int(mjw.OverflowType.LS_ITERATIONS)
+    assert int(loud.solver.mjw_model.opt.warn_overflow) & int(mjw.OverflowType.ITERATIONS)

@@ -74,6 +74,9 @@ class QuadrupedSim:
         warn_linesearch: keep mujoco_warp's printf when a world's line search hits ``ls_iterations``
             (off by default: early in training, with near-random actions, it fires every few steps and
             buries the progress lines of a GPU log; the step itself is unchanged either way).
+        warn_iterations: keep mujoco_warp's printf when a world's solve hits ``iterations`` (off by default
+            for the same reason: a training log at 4096 envs got ~2 of them per iteration; the step is
+            unchanged, and the rate is logged either way as ``Sim/solver_iteration_cap``).
         terrain_block: side [m] of the heightfield blocks the terrain is split into (``env.solver.terrain_block``;
             see ``scene.terrain_builder``: far from one big heightfield's centre, mujoco_warp's contacts
             blow up); None: one heightfield, as in runs made before the option.
@@ -98,6 +101,7 @@ class QuadrupedSim:
         nconmax: int | None = None,
         njmax: int | None = None,
         warn_linesearch: bool = False,
+        warn_iterations: bool = False,
         terrain_block: float | None = None,
     ):
         if not sim_dt > 0.0:
@@ -148,6 +152,8 @@ class QuadrupedSim:
             quiet = int(mjw.OverflowType.HFIELD)
             if not warn_linesearch:
                 quiet |= int(mjw.OverflowType.LS_ITERATIONS)
+            if not warn_iterations:
+                quiet |= int(mjw.OverflowType.ITERATIONS)
             mjw_opt.warn_overflow = int(mjw_opt.warn_overflow) & ~quiet
             self.state = self.model.state()
             self.control = self.model.control()
