@@ -181,7 +181,7 @@ elif [[ $mode == pair ]]; then
   wait "${pids[@]}"
   for spec in "$4" "$5"; do
     name=${spec%% *}
-    grep -v "solver iterations limit\|warn_overflow" "/tmp/pair-$name/train.log" | tail -4
+    echo "== $name"; grep -E "^it |budget reached|Error|error:" "/tmp/pair-$name/train.log" | tail -4
     mkdir -p "/tmp/pair-$name/run" && cp "/tmp/pair-$name/train.log" "/tmp/pair-$name/run/"
     tar -C "/tmp/pair-$name" -cf "$out/$name.tar" run
   done

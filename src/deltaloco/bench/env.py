@@ -9,9 +9,10 @@ the physics alone, eager (``physics_steps_per_s``).
 The actions are random, uniform in [-1, 1] (``--action-std S``: normal with std ``S``, as the training's
 exploration starts, ``init_std`` 3.0), unless ``--policy RUN_OR_CHECKPOINT`` names a trained actor: then
 each step's actions are that actor's samples (its own exploration noise, as in training) on the env's
-observations, after ``--settle`` untimed policy steps (the robots walk, stumble and fall as in a training
-rollout, which makes more terrain contacts than robots just spawned), and only ``env.step`` is timed (CUDA
-events around it on cuda; the actor's own time is left out). The map is the policy's.
+observations, and only ``env.step`` is timed (CUDA events around it on cuda; the actor's own time is left
+out); the map is the policy's. ``--settle N`` (default 200 with a policy, else 0) steps the same kind of
+actions untimed first, so the timed steps start from the states such actions lead to rather than from the
+spawn pose.
 
 On cuda (``--isolate auto``) every (map, num_envs) runs in a fresh process that times its modes one after
 the other on one env (``physics-only`` after ``physics``, ``step`` last: a capture that breaks the process's
