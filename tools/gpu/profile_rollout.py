@@ -30,6 +30,26 @@ from deltaloco.train import build_env
 PARTS = ("act", "env.step", "process_env_step", "logger")
 
 
+def convex_pair_names() -> dict[str, str]:
+    """``{kernel name: "hfield-capsule", ...}`` for the convex-collision kernels mujoco_warp built in this
+    process: their builders take the two geom types first, and the kernel's name (the one a profiler shows,
+    ``Kernel.get_mangled_name``) ends in a hash of those arguments, so the name alone does not say which
+    pair it collides."""
+    from mujoco_warp._src import warp_util
+    from mujoco_warp._src.types import GeomType
+
+    names = {}
+    for key, kernel in warp_util._KERNEL_CACHE.items():
+        if key[-2] != "mujoco_warp._src.collision_convex" or not hasattr(kernel, "get_mangled_name"):
+            continue
+        try:
+            pair = f"{GeomType(key[0]).name.lower()}-{GeomType(key[1]).name.lower()}"
+        except (ValueError, TypeError):
+            continue
+        names[kernel.get_mangled_name()] = pair
+    return names
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--device", default="cuda")
@@ -102,8 +122,10 @@ def main() -> None:
         share = busy / 1e3 / (wall * 1e3)
         print(f"kernels: {busy / 1e3 / args.steps:.2f} ms/step of device time = {share:.0%} of the wall time")
         print("top kernels (ms/step):")
+        pairs = convex_pair_names()
         for name, us in kernels.most_common(12):
-            print(f"  {us / 1e3 / args.steps:8.3f}  {name}")
+            pair = next((label for key, label in pairs.items() if name.startswith(key)), "")
+            print(f"  {us / 1e3 / args.steps:8.3f}  {name}{f'  [{pair}]' if pair else ''}")
     print(f"(run directory of the warm-up: {run_dir})")
 
 
