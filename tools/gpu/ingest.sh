@@ -3,7 +3,7 @@
 # publish it (summary, metrics, learning curve, and the latest checkpoint). The GPU machine's files are
 # read-only copies.
 #   bash tools/gpu/ingest.sh <files_at> <run dir> <results dir> "<command the GPU ran>"
-#   bash tools/gpu/ingest.sh <files_at>/<run>.tar ...   (session.sh pair: the same folder, packed)
+#   bash tools/gpu/ingest.sh <files_at>/<run>.tar ...   (session.sh together: the same folder, packed)
 # GPU time comes in short sessions and runs/ does not outlive this machine, so the latest checkpoint (~6 MB
 # for DELTA) is published too, as <results dir>/checkpoints/model_<it>.pt (only the latest is kept in the
 # tree; git keeps the earlier ones): a later session rebuilds the run directory from it with

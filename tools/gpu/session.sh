@@ -9,13 +9,14 @@
 #   bash tools/gpu/session.sh probe  <commit> <s>  # physics trace, encoder bench, env graphs at 4096, njmax, profile in <s>
 #   bash tools/gpu/session.sh benchtrain <commit> <s>  # env + encoder bench, then resume with the rest of <s>
 #   bash tools/gpu/session.sh measure <commit> <s>  # train-step iteration, rollout profile, env on a policy, env scaling
-#   bash tools/gpu/session.sh pair <commit> <s> "<run> <mode> [args...]" "<run> <mode> [args...]"
-#     two runs at once on one GPU (each step is bound by its own host thread's launches, so two processes
-#     share the device better than one uses it), each one `RUN_NAME=<run> session.sh <mode> <commit> <s>
-#     [args...]` (mode train or resume) under PYTORCH_ALLOC_CONF=${PAIR_ALLOC:-expandable_segments:True}
-#     (reserved memory close to what is allocated: an 80 GB card holds a DELTA and an AME run at 4096 envs);
-#     each run's records, latest checkpoint and log come back as one file, $OUT/<run>.tar (the device
-#     returns at most 8 files), for tools/gpu/ingest.sh <that tar> ...
+#   bash tools/gpu/session.sh together <commit> <s> "<run> <mode> [args...]" "<run> <mode> [args...]" ...
+#     two or more runs at once on one GPU (each step is bound by its own host thread's launches, so several
+#     processes may share the device better than one uses it), each one `RUN_NAME=<run> session.sh <mode>
+#     <commit> <s> [args...]` (mode train or resume) under PYTORCH_ALLOC_CONF=${TOGETHER_ALLOC:-
+#     expandable_segments:True} (reserved memory close to what is allocated: an 80 GB card holds a DELTA
+#     and an AME run at 4096 envs, ~31 + ~38 GB; an MLP run as a third needs the H200's memory); each run's
+#     records, latest checkpoint and log come back as one file, $OUT/<run>.tar (the device returns at most
+#     8 files), for tools/gpu/ingest.sh <that tar> ...
 #   bash tools/gpu/session.sh timing <commit> <s per arm> [hydra overrides...]  # Table III's timing runs:
 #     short runs of each TIMING_ARMS entry (default "ame:std delta:std ame:high delta:high"), one after
 #     another in this call, TIMING_ITERS iterations each (default 12), seed TIMING_SEED (0), TIMING_ENVS
@@ -163,27 +164,28 @@ elif [[ $mode == measure ]]; then
   done
   ls -la "$out"/*
   exit 0
-elif [[ $mode == pair ]]; then
+elif [[ $mode == together ]]; then
   nvidia-smi -L
-  (( $# == 5 )) || { echo "pair needs two run specs, got $(( $# - 3 ))" >&2; exit 2; }
+  specs=("${@:4}")
+  (( ${#specs[@]} >= 2 )) || { echo "together needs two or more run specs, got ${#specs[@]}" >&2; exit 2; }
   pids=()
-  for spec in "$4" "$5"; do
+  for spec in "${specs[@]}"; do
     read -r -a words <<< "$spec"
     name=${words[0]} sub=${words[1]:-}
-    [[ $sub == train || $sub == resume ]] || { echo "pair: mode of '$name' must be train or resume" >&2; exit 2; }
-    mkdir -p "/tmp/pair-$name"
-    # the first run unpacks the kernel cache above; the second starts once that is done
-    PYTORCH_ALLOC_CONF=${PAIR_ALLOC:-expandable_segments:True} OUT=/tmp/pair-$name RUN_NAME=$name \
-      bash "$0" "$sub" "$commit" "$train_s" "${words[@]:2}" > "/tmp/pair-$name/train.log" 2>&1 &
+    [[ $sub == train || $sub == resume ]] || { echo "together: mode of '$name' must be train or resume" >&2; exit 2; }
+    mkdir -p "/tmp/together-$name"
+    # the kernel cache was unpacked above; each start is staggered so the builds do not all peak at once
+    PYTORCH_ALLOC_CONF=${TOGETHER_ALLOC:-expandable_segments:True} OUT=/tmp/together-$name RUN_NAME=$name \
+      bash "$0" "$sub" "$commit" "$train_s" "${words[@]:2}" > "/tmp/together-$name/train.log" 2>&1 &
     pids+=($!)
     sleep 20
   done
   wait "${pids[@]}"
-  for spec in "$4" "$5"; do
+  for spec in "${specs[@]}"; do
     name=${spec%% *}
-    echo "== $name"; grep -E "^it |budget reached|Error|error:" "/tmp/pair-$name/train.log" | tail -4
-    mkdir -p "/tmp/pair-$name/run" && cp "/tmp/pair-$name/train.log" "/tmp/pair-$name/run/"
-    tar -C "/tmp/pair-$name" -cf "$out/$name.tar" run
+    echo "== $name"; grep -E "^it |budget reached|Error|error:" "/tmp/together-$name/train.log" | tail -4
+    mkdir -p "/tmp/together-$name/run" && cp "/tmp/together-$name/train.log" "/tmp/together-$name/run/"
+    tar -C "/tmp/together-$name" -cf "$out/$name.tar" run
   done
   rmdir "$out/bench" "$out/run" 2>/dev/null
   ls -la "$out"
@@ -217,7 +219,7 @@ elif [[ $mode == benchtrain ]]; then
     echo "no time left to resume ($left s); fastest env.cuda_graph: $graph"
   fi
 else
-  echo "unknown mode '$mode'; valid: first bench train resume benchtrain timing profile probe measure pair" >&2
+  echo "unknown mode '$mode'; valid: first bench train resume benchtrain timing profile probe measure together" >&2
   exit 2
 fi
 for f in metrics.csv status.json config.yaml; do cp "$run/$f" "$out/run/" 2>/dev/null; done
