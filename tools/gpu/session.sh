@@ -10,8 +10,9 @@
 #   bash tools/gpu/session.sh benchtrain <commit> <s>  # env + encoder bench, then resume with the rest of <s>
 #   bash tools/gpu/session.sh measure <commit> <s>  # train-step iteration, rollout profile, env on a policy, env scaling
 #   bash tools/gpu/session.sh together <commit> <s> "<run> <mode> [args...]" "<run> <mode> [args...]" ...
-#     two or more runs at once on one GPU (each step is bound by its own host thread's launches, so several
-#     processes may share the device better than one uses it), each one `RUN_NAME=<run> session.sh <mode>
+#     two or more runs at once on one GPU (a training iteration leaves the device idle part of the time:
+#     host launches and syncs, the eager update; several processes may keep it busier than one, which is not
+#     measured yet), each one `RUN_NAME=<run> session.sh <mode>
 #     <commit> <s> [args...]` (mode train or resume) under PYTORCH_ALLOC_CONF=${TOGETHER_ALLOC:-
 #     expandable_segments:True} (reserved memory close to what is allocated: an 80 GB card holds a DELTA
 #     and an AME run at 4096 envs, ~31 + ~38 GB; an MLP run as a third needs the H200's memory); each run's
