@@ -176,7 +176,9 @@ elif [[ $mode == together ]]; then
     [[ $sub == train || $sub == resume ]] || { echo "together: mode of '$name' must be train or resume" >&2; exit 2; }
     mkdir -p "/tmp/together-$name"
     # the kernel cache was unpacked above; each start is staggered so the builds do not all peak at once
-    PYTORCH_ALLOC_CONF=${TOGETHER_ALLOC:-expandable_segments:True} OUT=/tmp/together-$name RUN_NAME=$name \
+    # both names: the older one is the one some torch releases read (pytorch/pytorch#183387)
+    alloc=${TOGETHER_ALLOC:-expandable_segments:True}
+    PYTORCH_ALLOC_CONF=$alloc PYTORCH_CUDA_ALLOC_CONF=$alloc OUT=/tmp/together-$name RUN_NAME=$name \
       bash "$0" "$sub" "$commit" "$train_s" "${words[@]:2}" > "/tmp/together-$name/train.log" 2>&1 &
     pids+=($!)
     sleep 20
