@@ -67,11 +67,10 @@ RANDOM = "random"
 
 
 def _random_actions(args: argparse.Namespace, shape: tuple[int, ...], device: str) -> torch.Tensor:
-    """Uniform in [-1, 1], or normal with std ``--action-std`` (callers without the option: uniform)."""
-    std = getattr(args, "action_std", None)
-    if std is None:
+    """Uniform in [-1, 1], or normal with std ``--action-std``."""
+    if args.action_std is None:
         return 2.0 * torch.rand(shape, device=device) - 1.0
-    return std * torch.randn(shape, device=device)
+    return args.action_std * torch.randn(shape, device=device)
 
 
 def row_key(r: dict) -> tuple:
@@ -118,9 +117,8 @@ def _policy_steps(env, actor, steps: int, device: str) -> float:  # noqa: ANN001
 
 def _time_env(env, mode: str, args: argparse.Namespace, device: str, actor=None) -> dict:  # noqa: ANN001
     """Time one setting on ``env`` (random actions in [-1, 1], or ``actor``'s; resets included); see
-    :data:`ORDER`."""
+    :data:`ORDER`. ``args``: ``steps``, ``warmup``, ``settle`` and ``action_std`` as the CLI's."""
     n, sim = env.num_envs, env.sim
-    settle = getattr(args, "settle", 0)  # (callers without the option: none)
     out: dict = {}
     with torch.inference_mode():
         if mode == PHYSICS_ONLY:
@@ -142,10 +140,10 @@ def _time_env(env, mode: str, args: argparse.Namespace, device: str, actor=None)
         if mode == "off":
             sim.graph = None
         if actor is not None:
-            _policy_steps(env, actor, args.warmup + settle, device)
+            _policy_steps(env, actor, args.warmup + args.settle, device)
             dt = _policy_steps(env, actor, args.steps, device)
         else:
-            for _ in range(args.warmup + settle):
+            for _ in range(args.warmup + args.settle):
                 env.step(_random_actions(args, (n, 12), device))
             actions = _random_actions(args, (args.steps, n, 12), device)
             _sync(device)

@@ -213,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                     graphs[name] = f"{type(err).__name__}: {err}"[:200]
         load = _solver_load(env)
     whole: dict[str, dict] = {}
-    timing = argparse.Namespace(steps=args.steps, warmup=args.warmup)
+    timing = argparse.Namespace(steps=args.steps, warmup=args.warmup, settle=0, action_std=None)
     for mode in ("off", "physics", "physics-only", *(["step"] if cuda else [])):
         try:
             whole[mode] = _time_env(env, mode, timing, device)
